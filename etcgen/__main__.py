@@ -1,0 +1,3 @@
+from etcgen.cli import main
+
+raise SystemExit(main())
