@@ -20,7 +20,7 @@ from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from etcgen.config import ThrottleParams
-from etcgen.model.ct import CTModel, FrictionMode, Segment
+from etcgen.model.ct import CTMode, CTModel, FrictionMode, Segment
 
 Array = NDArray[np.float64]
 
@@ -140,11 +140,11 @@ class ThrottlePlant:
                 best_t, best_j = tj, int(j)
         return best_t, best_j if best_j >= 0 else int(np.argmax(g_end))
 
-    def _snap(self, x: Array, mode: object, j: int) -> Array:
+    def _snap(self, x: Array, mode: CTMode, j: int) -> Array:
         """Put the state exactly on the boundary of guard j (removes root-finding residue)."""
         m = self.model
         x = x.copy()
-        name = mode.guard_names[j]  # type: ignore[attr-defined]
+        name = mode.guard_names[j]
         M_C = self.p.friction.M_C_Nm
         if name == "m_f reaches +M_C":
             x[m.I_MF] = M_C

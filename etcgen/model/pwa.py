@@ -113,13 +113,13 @@ class CellSpec:
 
 
 def _ge(row: Row, value: float) -> Row:
-    """Condition a . z + c >= value as a <= row."""
+    """The condition a . z + c >= value as a row of H z <= h."""
     a, c = row
     return (-a, c - value)
 
 
 def _le(row: Row, value: float) -> Row:
-    """Condition a . z + c <= value."""
+    """The condition a . z + c <= value as a row of H z <= h."""
     a, c = row
     return (a, value - c)
 

@@ -199,3 +199,27 @@ def test_dt_against_ct_per_input_class(name: str, validation: dict[str, object])
     e = validation[name]
     assert e.one_step_max_deg <= 0.35  # type: ignore[attr-defined]
     assert e.six_step_worst_excess_deg <= 0.0  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("torque_ratio", [-2.5, -1.6])
+def test_no_stop_where_friction_cannot_hold(torque_ratio: float) -> None:
+    """Correction (a): a zero crossing from sliding with |m_app| > M_C is not a stop-and-hold.
+    The composite model stops the plate with the bonds at +M_C and lets presliding release it,
+    so it moves back as the CT plant does; the paper-style family uses its REV cell there."""
+    th, w = 60.0, 8.0
+    m = P.motor
+    u = (torque_ratio * M_C + P.spring_torque(th)) * m.R_a_ohm / (m.K_t_Nm_per_A * m.K_ch)
+    u += m.K_v_V_s_per_rad * w / m.K_ch  # compensate the back-EMF at the start speed
+    x0 = np.array([w, th, (1 + EPS) * M_C, u])
+    xs = [x0]
+    for _ in range(4):
+        xs.append(MODEL.step(xs[-1], u))
+    plant = ThrottlePlant(P)
+    plant.x = np.array([(m.K_ch * u - m.K_v_V_s_per_rad * w) / m.R_a_ohm, w, th, M_C])
+    for _ in range(4):
+        plant.step(u)
+    assert xs[-1][0] < -10.0 and plant.omega_rad_s < -10.0  # both move back, neither is held
+    assert abs(xs[-1][1] - plant.theta_deg) < 0.35
+    paper = PWAModel(P.replace("design", stop_model="sticking", switch_subdivisions=1))
+    cell = paper.dynamics[paper.locate(x0[None], np.array([u]))[0]].friction_cell
+    assert cell == "REV+"
