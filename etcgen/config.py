@@ -131,6 +131,24 @@ class Design:
     switch_subdivisions: int = _num(1, 8, "sub-intervals per sample")
 
 
+@dataclass(frozen=True)
+class Ukf:
+    alpha: float = _num(0.0, 1.0, "1", lo_open=True)
+    beta: float = _num(0.0, 10.0, "1")
+    kappa: float = _num(0.0, 10.0, "1")
+    p0_omega_rad_s: float = _num(0.0, 1e3, "rad/s", lo_open=True)
+    p0_m_f_Nm: float = _num(0.0, 10.0, "N m", lo_open=True)
+    q_omega_rad_s: float = _num(0.0, 1e3, "rad/s per sample", lo_open=True)
+    q_theta_deg: float = _num(0.0, 10.0, "deg per sample", lo_open=True)
+    q_m_f_Nm: float = _num(0.0, 10.0, "N m per sample", lo_open=True)
+    load_state: bool = _flag()
+    p0_m_L_Nm: float = _num(0.0, 10.0, "N m", lo_open=True)
+    q_m_L_Nm: float = _num(0.0, 10.0, "N m per sample", lo_open=True)
+    model_error_deg: float = _num(0.0, 10.0, "deg")
+    model_error_deg_per_rad_s: float = _num(0.0, 1.0, "deg per rad/s")
+    gate_sigma: float = _num(1.0, 100.0, "standard deviations")
+
+
 SECTIONS: dict[str, type] = {
     "sampling": Sampling,
     "motor": Motor,
@@ -142,6 +160,7 @@ SECTIONS: dict[str, type] = {
     "load": Load,
     "prefilter": Prefilter,
     "design": Design,
+    "ukf": Ukf,
 }
 
 
@@ -159,6 +178,7 @@ class ThrottleParams:
     load: Load
     prefilter: Prefilter
     design: Design
+    ukf: Ukf
 
     # ---- derived constants (paper symbols) -------------------------------------------------
     @property

@@ -1,0 +1,149 @@
+"""Unscented Kalman filter for the unmeasured throttle states (paper Sec. III-C, eqs. 17-18).
+
+State (SI at the API): [omega_m, theta, m_f] and, with ``ukf.load_state``, the load torque m_L
+(a random walk; it acts on the plate exactly like a voltage offset R_a m_L / (K_t K_ch), eq. 3
+with eq. 8, so F passes it to the DT PWA model as a shifted input). F is the DT PWA model, H picks
+theta. The measurement noise is the quantiser's q^2/12 plus the sensor noise. Internally the state
+is scaled (m_f and m_L by ``design.m_f_scale``, as in the synthesis) so that the covariance stays
+well conditioned in float32 as well.
+
+Robustness:
+- innovation gating: the normalised innovation nu / sqrt(S) is compared with ``gate_sigma``; S
+  includes a model-error term that grows with the estimated speed (the DT model errs by a few
+  tenths of a degree per step while moving), so genuine motion is never gated out while an outlier
+  at rest is;
+- the covariance is symmetrised after each update; the sigma-point square root is a Cholesky
+  factor, retried once with a diagonal jitter; if that also fails, the covariance is reset to P0
+  (the mean is kept) and the event is counted in ``cholesky_resets``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from etcgen.config import ThrottleParams
+from etcgen.model.pwa import PWAModel
+
+Array = NDArray[np.float64]
+
+JITTER_REL = 1e-9  # diagonal jitter (relative to the trace) for a failed Cholesky factorisation
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    accepted: bool  # False: the measurement was gated out, the prediction is kept
+    nis_sigma: float  # |innovation| / sqrt(S)
+
+
+class ThrottleUKF:
+    """UKF with F = the DT PWA model and H = theta (SI at every method)."""
+
+    def __init__(self, params: ThrottleParams, model: PWAModel | None = None) -> None:
+        self.p = params
+        self.model = PWAModel(params) if model is None else model
+        u = params.ukf
+        self.n = 4 if u.load_state else 3
+        s = params.design.m_f_scale
+        self.scale = np.array([1.0, 1.0, s, s])[: self.n]
+        lam = u.alpha**2 * (self.n + u.kappa) - self.n
+        self._c = self.n + lam  # sigma points at mean +- sqrt(c) columns of chol(P)
+        self.wm = np.full(2 * self.n + 1, 1.0 / (2.0 * self._c))
+        self.wc = self.wm.copy()
+        self.wm[0] = lam / self._c
+        self.wc[0] = lam / self._c + (1.0 - u.alpha**2 + u.beta)
+        q_std = np.array([u.q_omega_rad_s, u.q_theta_deg, u.q_m_f_Nm, u.q_m_L_Nm])[: self.n]
+        self.Q = np.diag((q_std * self.scale) ** 2)
+        p0_std = np.array([u.p0_omega_rad_s, params.sensor.quantum_deg, u.p0_m_f_Nm, u.p0_m_L_Nm])[
+            : self.n
+        ]
+        self.P0 = np.diag((p0_std * self.scale) ** 2)
+        self.R = params.sensor.quantum_deg**2 / 12.0 + params.sensor.noise_std_deg**2
+        m = params.motor
+        self.volt_per_Nm = m.R_a_ohm / (m.K_t_Nm_per_A * m.K_ch)  # m_L -> voltage offset
+        self.cholesky_resets = 0
+        self.z = np.zeros(self.n)
+        self.P = self.P0.copy()
+        self.u_prev = 0.0
+
+    # ---- state -----------------------------------------------------------------------------
+    def init(self, theta_meas_deg: float, u_prev: float = 0.0) -> None:
+        """Plate assumed at rest at the measured angle, friction state unknown (P0)."""
+        self.z = np.zeros(self.n)
+        self.z[1] = theta_meas_deg
+        self.P = self.P0.copy()
+        self.u_prev = u_prev
+
+    @property
+    def x_si(self) -> Array:
+        """Estimate [omega_rad_s, theta_deg, m_f_Nm(, m_L_Nm)]."""
+        return self.z / self.scale
+
+    @property
+    def std_si(self) -> Array:
+        return np.sqrt(np.diag(self.P)) / self.scale
+
+    # ---- unscented transform ----------------------------------------------------------------
+    def _sqrt(self, P: Array) -> Array:
+        try:
+            return np.asarray(np.linalg.cholesky(P), dtype=float)
+        except np.linalg.LinAlgError:
+            pass
+        jitter = JITTER_REL * max(float(np.trace(P)), 1e-12)
+        try:
+            return np.asarray(np.linalg.cholesky(P + jitter * np.eye(self.n)), dtype=float)
+        except np.linalg.LinAlgError:
+            self.cholesky_resets += 1
+            self.P = self.P0.copy()
+            return np.asarray(np.linalg.cholesky(self.P), dtype=float)
+
+    def _sigma_points(self) -> Array:
+        S = self._sqrt(self.P) * np.sqrt(self._c)
+        return np.vstack([self.z, self.z + S.T, self.z - S.T])
+
+    def _f(self, Z: Array, u: float) -> Array:
+        """eq. (17): the DT PWA model on every sigma point (internal coordinates)."""
+        X = Z / self.scale
+        m_L = X[:, 3] if self.n == 4 else np.zeros(len(X))
+        offset = m_L * self.volt_per_Nm  # m_L acts as a voltage offset (eqs. 3, 8)
+        x4 = np.column_stack([X[:, :3], self.u_prev - offset])
+        xn, _ = self.model.step_batch(x4, u - offset)
+        out = np.column_stack([xn[:, :3], m_L]) if self.n == 4 else xn[:, :3]
+        return out * self.scale
+
+    # ---- filter steps -----------------------------------------------------------------------
+    def predict(self, u: float) -> None:
+        """Time update with the voltage applied over the coming sample."""
+        Z = self._f(self._sigma_points(), u)
+        z = self.wm @ Z
+        D = Z - z
+        self.z = z
+        self.P = _sym(D.T @ (self.wc[:, None] * D) + self.Q)
+        self.u_prev = u
+
+    def update(self, theta_meas_deg: float) -> UpdateResult:
+        """Measurement update with one quantised angle (eq. 18: H = theta plus noise)."""
+        Z = self._sigma_points()
+        y = Z[:, 1]
+        y_mean = float(self.wm @ y)
+        dy = y - y_mean
+        dz = Z - self.wm @ Z
+        model_err = self.p.ukf.model_error_deg + self.p.ukf.model_error_deg_per_rad_s * abs(
+            float(self.z[0])
+        )
+        S = float(self.wc @ (dy * dy)) + self.R + model_err**2
+        nu = theta_meas_deg - y_mean
+        nis = abs(nu) / np.sqrt(S)
+        if nis > self.p.ukf.gate_sigma:
+            return UpdateResult(False, float(nis))
+        C = dz.T @ (self.wc * dy)
+        K = C / S
+        self.z = self.z + K * nu
+        self.P = _sym(self.P - np.outer(K, K) * S)
+        return UpdateResult(True, float(nis))
+
+
+def _sym(P: Array) -> Array:
+    return 0.5 * (P + P.T)

@@ -1,0 +1,112 @@
+"""UKF on the CT plant with the quantised angle (estimation issue, Python reference part)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from etcgen.config import load_params
+from etcgen.estimation.ukf import ThrottleUKF
+from etcgen.model.pwa import PWAModel
+from sil.plant import ThrottlePlant
+from sil.sensor import AngleSensor, quantize
+from sil.validation import hold_voltage
+
+P = load_params()
+MODEL = PWAModel(P)
+
+
+def run(plant: ThrottlePlant, f: ThrottleUKF, sensor: AngleSensor, us: list[float]) -> dict:
+    """Closed over the filter only (open-loop inputs): the order of etc_step (update, predict)."""
+    rec: dict[str, list[float]] = {"w_err": [], "th_err": [], "w": [], "rejected": []}
+    for u in us:
+        r = f.update(sensor.read(plant.theta_deg))
+        rec["w_err"].append(f.x_si[0] - plant.omega_rad_s)
+        rec["th_err"].append(f.x_si[1] - plant.theta_deg)
+        rec["w"].append(plant.omega_rad_s)
+        rec["rejected"].append(not r.accepted)
+        f.predict(u)
+        plant.step(u)
+    return rec
+
+
+def test_rest_estimate_within_quantisation() -> None:
+    """200 seeded rest positions: theta-hat error RMS <= 0.035 deg, max <= 0.06 deg."""
+    rng = np.random.default_rng(2026)
+    errs = []
+    while len(errs) < 200:
+        th = float(rng.uniform(13.5, 102.5))
+        if abs(th - P.spring.theta_LH_deg) < 0.3:
+            continue  # rest positions near LH need a holding voltage inside the narrow band
+        u = hold_voltage(P, th) + float(rng.uniform(-0.2, 0.2))
+        plant = ThrottlePlant(P)
+        plant.reset_at_rest(th, u=u)
+        sensor = AngleSensor.from_params(P)
+        f = ThrottleUKF(P, MODEL)
+        f.init(sensor.read(th), u)
+        rec = run(plant, f, sensor, [u] * 20)
+        errs.append(rec["th_err"][-1])
+    e = np.array(errs)
+    assert np.sqrt(np.mean(e**2)) <= 0.035
+    assert np.max(np.abs(e)) <= 0.06
+
+
+@pytest.mark.parametrize(("theta", "sign"), [(40.0, 1.0), (60.0, -1.0), (16.0, 1.0)])
+def test_speed_estimate_during_a_2deg_move(theta: float, sign: float) -> None:
+    """A 2-degree move (accelerate, brake, hold): omega-hat error within 10 % of the peak speed,
+    and no sample is gated out while the plate moves."""
+    u0 = hold_voltage(P, theta)
+    target = theta + 2.0 * sign
+    us = [u0] * 5 + [u0 + 1.4 * sign] * 2 + [u0 - 1.1 * sign] + [hold_voltage(P, target)] * 30
+    plant = ThrottlePlant(P)
+    plant.reset_at_rest(theta, u=u0)
+    sensor = AngleSensor.from_params(P)
+    f = ThrottleUKF(P, MODEL)
+    f.init(sensor.read(theta), u0)
+    rec = run(plant, f, sensor, us)
+    peak = np.max(np.abs(rec["w"]))
+    assert abs(plant.theta_deg - theta) > 1.0  # it really moved
+    assert np.max(np.abs(rec["w_err"])) <= 0.1 * peak
+    assert not any(rec["rejected"])
+
+
+def test_single_outlier_is_gated_at_rest() -> None:
+    th = 35.0
+    u = hold_voltage(P, th)
+    plant = ThrottlePlant(P)
+    plant.reset_at_rest(th, u=u)
+    f = ThrottleUKF(P, MODEL)
+    f.init(quantize(th, P.sensor.quantum_deg), u)
+    sensor = AngleSensor.from_params(P, outliers={15: 2.0})
+    rec = run(plant, f, sensor, [u] * 30)
+    assert rec["rejected"][15] and sum(rec["rejected"]) == 1
+    assert abs(rec["th_err"][16]) <= 0.06
+
+
+def test_load_torque_state_converges() -> None:
+    """With the m_L state on, a constant load of 20 % M_C on a moving plate is estimated."""
+    p = P.replace("ukf", load_state=True)
+    m_L = 0.2 * P.friction.M_C_Nm
+    th = 50.0
+    u0 = hold_voltage(P, th)
+    plant = ThrottlePlant(P)
+    plant.reset_at_rest(th, u=u0)
+    sensor = AngleSensor.from_params(P)
+    f = ThrottleUKF(p, MODEL)
+    f.init(sensor.read(th), u0)
+    rng = np.random.default_rng(1)
+    for k in range(200):  # a slow sweep keeps the plate sliding, where m_L is observable
+        u = u0 + 1.2 * np.sin(2 * np.pi * k / 80.0) + 0.05 * rng.standard_normal()
+        f.update(sensor.read(plant.theta_deg))
+        f.predict(float(u))
+        plant.step(float(u), m_L=m_L)
+    assert f.x_si[3] == pytest.approx(m_L, abs=0.5 * m_L)
+
+
+def test_covariance_failure_path_resets_to_p0() -> None:
+    f = ThrottleUKF(P, MODEL)
+    f.init(30.0, hold_voltage(P, 30.0))
+    f.P = -np.eye(3)  # not positive definite: both factorisations fail
+    f.predict(hold_voltage(P, 30.0))
+    assert f.cholesky_resets == 1
+    assert np.all(np.isfinite(f.P)) and np.all(np.linalg.eigvalsh(f.P) > 0)
