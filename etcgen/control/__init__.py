@@ -1,0 +1,1 @@
+"""Online control pieces around the synthesised law: reference prefilter and fallback law."""

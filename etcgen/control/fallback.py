@@ -1,0 +1,50 @@
+"""Fallback law for states outside the covered set of the time-optimal law (estimation issue).
+
+A current-limited move toward the reference along a braking curve, in three lines:
+
+1. desired speed  omega* = sign(e) min(omega_fb, sqrt(2 a_fb |e|)) - e / T_fb near the target,
+   e = (r - theta) in motor radians, with a_fb the deceleration that the fallback current
+   i_fb = ``FALLBACK_CURRENT_SHARE`` x design.i_a_max_A leaves after spring and friction, and
+   omega_fb = ``FALLBACK_SPEED_SHARE`` x design.omega_max_rad_s;
+2. current  i* = J (omega* - omega) / (K_t T_track) + (m_S(theta) + M_C sign(omega*)) / K_t,
+   clipped to +-i_fb (spring and friction feedforward, a first-order speed loop of T_track);
+3. voltage  u = (R_a i* + K_v omega) / K_ch (eq. 8 inverted), clipped to +-u_max and to
+   u_prev +- du_max.
+
+It keeps |i_a| <= i_fb, |omega| <= omega_fb (with margin) and |u|, |du| within their limits, and
+brings the plate to rest near r, where the time-optimal law's sets take over.
+"""
+
+from __future__ import annotations
+
+import math
+
+from etcgen.config import ThrottleParams
+
+FALLBACK_CURRENT_SHARE = 0.8  # of design.i_a_max_A
+FALLBACK_SPEED_SHARE = 0.6  # of design.omega_max_rad_s
+SPEED_LOOP_T = 0.01  # s, time constant of the speed loop (two samples)
+APPROACH_T = 0.02  # s, time constant of the final approach (linear zone of the braking curve)
+
+
+def fallback_voltage(
+    p: ThrottleParams, omega_rad_s: float, theta_deg: float, r_deg: float, u_prev: float
+) -> float:
+    """The fallback law's voltage for estimated omega and theta and the reference r."""
+    m, fr = p.motor, p.friction
+    i_fb = FALLBACK_CURRENT_SHARE * p.design.i_a_max_A
+    w_fb = FALLBACK_SPEED_SHARE * p.design.omega_max_rad_s
+    spring_max = max(
+        abs(p.spring_torque(p.travel.theta_min_deg)), abs(p.spring_torque(p.travel.theta_max_deg))
+    )
+    a_fb = max((m.K_t_Nm_per_A * i_fb - spring_max - fr.M_C_Nm) / m.J_kg_m2, 1.0)
+    e = (r_deg - theta_deg) / p.deg_per_motor_rad  # motor rad
+    w_star = math.copysign(min(w_fb, math.sqrt(2.0 * a_fb * abs(e)), abs(e) / APPROACH_T), e)
+    friction = fr.M_C_Nm * (math.copysign(1.0, w_star) if w_star != 0.0 else 0.0)
+    i_star = m.J_kg_m2 * (w_star - omega_rad_s) / (m.K_t_Nm_per_A * SPEED_LOOP_T)
+    i_star += (p.spring_torque(theta_deg) + friction) / m.K_t_Nm_per_A
+    i_star = min(max(i_star, -i_fb), i_fb)
+    u = (m.R_a_ohm * i_star + m.K_v_V_s_per_rad * omega_rad_s) / m.K_ch
+    lim = p.limits
+    u = min(max(u, u_prev - lim.du_max_V), u_prev + lim.du_max_V)
+    return min(max(u, -lim.u_max_V), lim.u_max_V)

@@ -1,0 +1,54 @@
+"""Reference prefilter and fallback law (estimation issue, Python reference part)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from etcgen.config import load_params
+from etcgen.control.fallback import fallback_voltage
+from etcgen.control.prefilter import Prefilter
+from sil.plant import ThrottlePlant
+
+P = load_params()
+
+
+def test_prefilter_is_the_papers_15ms_lag() -> None:
+    assert P.prefilter.alpha == pytest.approx(math.exp(-P.T / 0.015), abs=1e-4)
+    f = Prefilter.from_params(P)
+    f.reset(30.0)
+    out = [f.step(40.0) for _ in range(10)]
+    k = np.arange(1, 11)
+    assert np.allclose(out, 30.0 + 10.0 * (1 - P.prefilter.alpha**k))
+
+
+def test_prefilter_clamps_and_can_be_switched_off() -> None:
+    f = Prefilter.from_params(P)
+    f.reset(500.0)
+    assert f.r_f_deg == P.travel.theta_max_deg
+    off = Prefilter.from_params(P.replace("prefilter", enabled=False))
+    assert off.step(-90.0) == P.travel.theta_min_deg
+    assert off.step(55.0) == 55.0
+
+
+@pytest.mark.parametrize(
+    ("theta0", "r"), [(15.0, 90.0), (90.0, 15.0), (30.0, 32.0), (19.0, 21.0), (102.0, 13.5)]
+)
+def test_fallback_brings_the_plate_to_the_reference_within_limits(theta0: float, r: float) -> None:
+    plant = ThrottlePlant(P)
+    plant.reset_at_rest(theta0)
+    u_prev, thetas = 0.0, []
+    for _ in range(150):
+        u = fallback_voltage(P, plant.omega_rad_s, plant.theta_deg, r, u_prev)
+        assert abs(u) <= P.limits.u_max_V and abs(u - u_prev) <= P.limits.du_max_V
+        tr = plant.step(u)
+        assert tr.max_abs_current_A <= P.design.i_a_max_A
+        assert tr.max_abs_omega_rad_s <= P.design.omega_max_rad_s
+        thetas.append(plant.theta_deg)
+        u_prev = u
+    th = np.array(thetas)
+    assert abs(th[-1] - r) <= 0.5
+    overshoot = np.max((th - r) * np.sign(r - theta0))
+    assert overshoot <= 0.3
