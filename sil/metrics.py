@@ -1,0 +1,49 @@
+"""Step-response metrics on the true plant angle (SIL issue, item 4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sil.harness import Record
+
+SS_WINDOW_S = 0.1  # steady state: the last 100 ms of each dwell
+SETTLE_BAND_DEG = 0.1
+SETTLE_BAND_SHARE = 0.02
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    t_step_s: float
+    step_deg: float
+    settling_s: float  # enter and stay within max(0.1 deg, 2 % of the step) of theta_ss
+    overshoot_deg: float  # largest excursion beyond theta_ss in the step's direction
+    ss_error_deg: float  # |r - theta_ss|
+    u_p2p_ss_V: float  # peak-to-peak voltage over the steady-state window
+
+
+def step_metrics(rec: Record) -> list[StepMetrics]:
+    """Metrics of every reference step (instants where a held reference changes)."""
+    r = rec.r
+    changes = [k for k in range(1, len(r)) if r[k] != r[k - 1]]
+    ends = [*changes[1:], len(r)]
+    n_ss = round(SS_WINDOW_S / rec.T)
+    out = []
+    for k0, k1 in zip(changes, ends, strict=True):
+        if k1 - k0 < 2 * n_ss or np.any(r[k0:k1] != r[k0]):
+            continue  # a ramp (or a dwell too short for a steady state), not a step
+        th = rec.theta[k0:k1]
+        th_ss = float(np.mean(th[-n_ss:]))
+        step = float(r[k0] - r[k0 - 1])
+        band = max(SETTLE_BAND_DEG, SETTLE_BAND_SHARE * abs(step))
+        outside = np.flatnonzero(np.abs(th - th_ss) > band)
+        settle = (outside[-1] + 1) * rec.T if len(outside) else 0.0
+        over = max(0.0, float(np.max((th - th_ss) * np.sign(step))))
+        u_ss = rec.u[k1 - n_ss : k1]
+        out.append(
+            StepMetrics(
+                k0 * rec.T, step, settle, over, abs(float(r[k0]) - th_ss), float(np.ptp(u_ss))
+            )
+        )
+    return out

@@ -1,0 +1,91 @@
+"""The PID + feedforward baseline (firmware/pid/etc_pid.c) and its tuning.
+
+Tuning by the damping optimum (Deur et al. 2004, the paper's reference [3]) on the linearised
+plant theta(s)/u(s) = K_g / (s (T_m s + 1) (T_sigma s + 1)), with K_g = K_ch/K_v x 180/(pi N)
+deg/(V s), T_m the electromechanical time constant and T_sigma = T/2 + T_a the parasitic lag of
+sampling and armature. With a PID u = K_P e + K_I int e - K_D dtheta/dt the closed-loop
+characteristic polynomial is
+  a4 s^4 + a3 s^3 + a2 s^2 + a1 s + a0,  a4 = T_m T_sigma, a3 = T_m + T_sigma,
+  a2 = 1 + K_g K_D, a1 = K_g K_P, a0 = K_g K_I,
+and the damping optimum sets every characteristic ratio D_i = a_i^2 / (a_{i-1} a_{i+1}) to 1/2:
+  a2 = a3^2 / (2 a4), a1 = a2^2 / (2 a3), a0 = a1^2 / (2 a2).
+Friction compensation: M_C R_a / (K_t K_ch) sign(e) outside a dead zone of one quantum;
+limp-home compensation: the spring preload, sign(theta - theta_LH); spring slope feedforward.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from etcgen.config import ThrottleParams
+from sil.cbuild import ROOT, build_shared, load
+
+PID_DIR = ROOT / "firmware" / "pid"
+DEAD_ZONE_QUANTA = 1.5  # friction compensation and integrator dead zone, in quanta
+SETPOINT_WEIGHT = 0.0  # u_P = K_P (b r - theta): b = 0 is I-PD, no overshoot from the PID zeros
+
+
+@dataclass(frozen=True)
+class PidGains:
+    kp: float
+    ki: float
+    kd: float
+    T_e: float  # equivalent time constant a1 / a0 of the closed loop [s]
+
+
+def damping_optimum(p: ThrottleParams) -> PidGains:
+    m = p.motor
+    K_g = m.K_ch / m.K_v_V_s_per_rad * p.deg_per_motor_rad
+    T_sig = p.T / 2.0 + p.T_a
+    a4, a3 = p.T_m * T_sig, p.T_m + T_sig
+    a2 = a3**2 / (2.0 * a4)
+    a1 = a2**2 / (2.0 * a3)
+    a0 = a1**2 / (2.0 * a2)
+    return PidGains(kp=a1 / K_g, ki=a0 / K_g, kd=(a2 - 1.0) / K_g, T_e=a1 / a0)
+
+
+class PidController:
+    """The C baseline over cffi: ``step(theta_meas_deg, ref_deg) -> u_volt``."""
+
+    def __init__(self, p: ThrottleParams) -> None:
+        lib_path = build_shared([PID_DIR / "etc_pid.c"], [PID_DIR], "etc_pid")
+        self.ffi, self.lib = load(PID_DIR / "etc_pid.h", lib_path)
+        g = damping_optimum(p)
+        m, s = p.motor, p.spring
+        v_per_Nm = m.R_a_ohm / (m.K_t_Nm_per_A * m.K_ch)
+        self.gains = g
+        self.params = self.ffi.new(
+            "etc_pid_params_t *",
+            {
+                "T_s": p.T,
+                "kp_V_per_deg": g.kp,
+                "b_setpoint": SETPOINT_WEIGHT,
+                "ki_V_per_deg_s": g.ki,
+                "kd_V_s_per_deg": g.kd,
+                "td_filter_s": p.T,
+                "u_friction_V": p.friction.M_C_Nm * v_per_Nm,
+                "dead_zone_deg": DEAD_ZONE_QUANTA * p.sensor.quantum_deg,
+                "u_lh_V": 0.5 * (s.above_preload_Nm + s.below_preload_Nm) * v_per_Nm,
+                "theta_lh_deg": s.theta_LH_deg,
+                "lh_half_band_deg": s.lh_half_width_deg,
+                "u_slope_above_V_per_deg": s.above_slope_Nm_per_deg * v_per_Nm,
+                "u_slope_below_V_per_deg": s.below_slope_Nm_per_deg * v_per_Nm,
+                "u_max_V": p.limits.u_max_V,
+                "du_max_V": p.limits.du_max_V,
+                "i_max_A": p.design.i_a_max_A,
+                "R_a_ohm": m.R_a_ohm,
+                "K_v_V_s_per_rad": m.K_v_V_s_per_rad,
+                "K_ch": m.K_ch,
+                "deg_per_motor_rad": p.deg_per_motor_rad,
+            },
+        )
+        self.state = self.ffi.new("etc_pid_state_t *")
+
+    def init(self, theta_meas_deg: float) -> None:
+        self.lib.etc_pid_init(self.params, self.state, theta_meas_deg)
+
+    def step(self, theta_meas_deg: float, ref_deg: float) -> float:
+        u = float(self.lib.etc_pid_step(self.params, self.state, theta_meas_deg, ref_deg))
+        assert math.isfinite(u)
+        return u

@@ -1,0 +1,83 @@
+"""SIL bench pieces: scenarios, metrics, harness, and the PID + feedforward baseline in C."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from etcgen.config import load_params
+from sil.harness import Record, run
+from sil.metrics import step_metrics
+from sil.pid import PidController, damping_optimum
+from sil.scenarios import LEAD_S, SCENARIOS, select
+
+P = load_params()
+
+
+def test_scenarios_follow_the_issue_table() -> None:
+    assert len(select("all")) == 6
+    sq = SCENARIOS["square2_below_lh"].reference(P.T)
+    lead = round(LEAD_S / P.T)
+    assert set(np.unique(sq)) == {16.0, 18.0}
+    assert len(sq) == lead + 6 * 40  # 3 periods of 2 x 200 ms
+    ramp = SCENARIOS["ramp_through_lh"].reference(P.T)
+    slope1 = np.diff(ramp[lead : lead + 50]) / P.T
+    assert np.allclose(slope1, 10.0, rtol=0.02)
+    assert ramp[-1] == 25.0
+    st = SCENARIOS["stairs15"].reference(P.T)
+    assert list(dict.fromkeys(st)) == [15.0, 30.0, 45.0, 60.0]
+    with pytest.raises(KeyError, match="allowed"):
+        select("nope")
+
+
+def synthetic(theta: np.ndarray, r: np.ndarray, u: np.ndarray) -> Record:
+    z = np.zeros_like(theta)
+    return Record(P.T, r, theta, theta, u, z, z, z)
+
+
+def test_metrics_on_a_known_response() -> None:
+    """A first-order response with a known overshoot bump and a ringing voltage."""
+    n0, n = 20, 80
+    r = np.r_[np.full(n0, 10.0), np.full(n, 12.0)]
+    k = np.arange(n)
+    th = 12.0 - 2.0 * np.exp(-k / 4.0)
+    th[10] += 0.4  # overshoot 0.4 - (2 e^-2.5 = 0.164) above 12: excursion 0.236
+    u = np.r_[np.zeros(n0), 1.0 + 0.01 * (-1.0) ** k]
+    m = step_metrics(synthetic(np.r_[np.full(n0, 10.0), th], r, u))[0]
+    assert m.step_deg == 2.0
+    assert m.overshoot_deg == pytest.approx(th[10] - np.mean(th[-20:]), abs=1e-9)
+    # band 0.1 deg: 2 e^{-k/4} < 0.1 from k = 12 on, but the bump at k = 10 is outside
+    assert m.settling_s == pytest.approx(12 * P.T)
+    assert m.u_p2p_ss_V == pytest.approx(0.02)
+    assert m.ss_error_deg == pytest.approx(12.0 - np.mean(th[-20:]))
+
+
+def test_damping_optimum_ratios() -> None:
+    g = damping_optimum(P)
+    m = P.motor
+    K_g = m.K_ch / m.K_v_V_s_per_rad * P.deg_per_motor_rad
+    T_s = P.T / 2 + P.T_a
+    a = [K_g * g.ki, K_g * g.kp, 1 + K_g * g.kd, P.T_m + T_s, P.T_m * T_s]
+    for i in (2, 3, 4):  # characteristic ratios D_i = a_i a_{i-2} / a_{i-1}^2
+        assert a[i] * a[i - 2] / a[i - 1] ** 2 == pytest.approx(0.5)
+
+
+def test_pid_baseline_on_the_2deg_square() -> None:
+    """The baseline meets the paper's figures for it on 2 deg steps: settling <= 80 ms and
+    steady-state voltage activity <= 0.25 V peak-to-peak, within the current limit."""
+    rec = run(PidController(P), SCENARIOS["square2_below_lh"], P)
+    ms = step_metrics(rec)
+    assert len(ms) == 6
+    assert max(m.settling_s for m in ms) <= 0.080
+    assert max(m.u_p2p_ss_V for m in ms) <= 0.25
+    assert max(m.ss_error_deg for m in ms) <= 0.155
+    assert rec.max_abs_current.max() <= P.limits.i_a_max_A
+
+
+def test_pid_survives_nan_measurement() -> None:
+    c = PidController(P)
+    c.init(30.0)
+    u0 = c.step(30.0, 30.0)
+    assert c.step(float("nan"), 31.0) == u0
+    assert c.step(30.0, float("inf")) == u0
+    assert np.isfinite(c.step(30.0, 31.0))
