@@ -30,10 +30,14 @@ def build_shared(sources: list[Path], include_dirs: list[Path], name: str) -> Pa
     return out
 
 
+INT_DEFINE = re.compile(r"\s*#\s*define\s+[A-Za-z_]\w*\s+-?\d+\s*$")
+
+
 def declarations(header: Path) -> str:
-    """The header's declarations for cffi: preprocessor lines removed."""
-    text = header.read_text()
-    return "\n".join(line for line in text.splitlines() if not re.match(r"\s*#", line))
+    """The header's declarations for cffi: integer #defines kept (cffi knows them), every other
+    preprocessor line (guards, includes, float constants) removed."""
+    lines = header.read_text().splitlines()
+    return "\n".join(x for x in lines if INT_DEFINE.match(x) or not re.match(r"\s*#", x))
 
 
 def load(header: Path, library: Path) -> tuple[cffi.FFI, Any]:

@@ -1,0 +1,89 @@
+"""One strict Jinja environment for every generated C file.
+
+Numbers reach the templates only through filters that round-trip (a float32 literal parses back
+to the same float32; a double literal to the same double), undefined names are errors, and the
+output is deterministic: the same inputs give the same bytes (no timestamps, sorted iteration).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import numpy as np
+
+from etcgen import __version__
+
+
+def c_float(x: float) -> str:
+    """A float32 literal that parses back to the same float32 value (9 significant digits)."""
+    v = float(np.float32(x))
+    if not math.isfinite(v):
+        raise ValueError(f"c_float: non-finite value {x!r} cannot be a C constant")
+    s = f"{v:.9g}"
+    if "e" not in s and "." not in s:
+        s += ".0"
+    return s + "f"
+
+
+def c_int(x: int) -> str:
+    v = int(x)
+    if not -(2**31) <= v < 2**31:
+        raise ValueError(f"c_int: {x!r} does not fit int32_t")
+    return str(v)
+
+
+def c_floats(xs: Iterable[float], per_line: int = 6, indent: int = 4) -> str:
+    """Comma-separated float32 literals, wrapped ``per_line`` to a line."""
+    items = [c_float(x) for x in xs]
+    pad = " " * indent
+    lines = [", ".join(items[i : i + per_line]) for i in range(0, len(items), per_line)]
+    return (",\n" + pad).join(lines)
+
+
+def c_ints(xs: Iterable[int], per_line: int = 12, indent: int = 4) -> str:
+    items = [c_int(x) for x in xs]
+    pad = " " * indent
+    lines = [", ".join(items[i : i + per_line]) for i in range(0, len(items), per_line)]
+    return (",\n" + pad).join(lines)
+
+
+def environment() -> jinja2.Environment:
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(resources.files("etcgen.templates"))),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        autoescape=False,
+    )
+    env.filters.update(c_float=c_float, c_int=c_int, c_floats=c_floats, c_ints=c_ints)
+    env.globals["etcgen_version"] = __version__
+    return env
+
+
+def render(template: str, **context: Any) -> str:
+    return environment().get_template(template).render(**context)
+
+
+def write_files(out_dir: Path, files: dict[str, str]) -> list[Path]:
+    """Write all files or none: each is written to a temporary name, then renamed."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tmp = {name: out_dir / f".{name}.tmp" for name in files}
+    try:
+        for name, text in sorted(files.items()):
+            tmp[name].write_text(text)
+    except OSError:
+        for t in tmp.values():
+            t.unlink(missing_ok=True)
+        raise
+    paths = []
+    for name in sorted(files):
+        dest = out_dir / name
+        tmp[name].replace(dest)
+        paths.append(dest)
+    return paths
