@@ -1,0 +1,76 @@
+"""The generated C UKF against the Python reference on replayed sequences (estimation issue)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from etcgen.codegen.render import write_files
+from etcgen.codegen.ukf_c import ukf_sources
+from etcgen.config import load_params
+from etcgen.estimation.ukf import ThrottleUKF
+from etcgen.model.pwa import PWAModel
+from sil.cbuild import build_shared, load
+from sil.plant import ThrottlePlant
+from sil.sensor import AngleSensor
+from sil.validation import current_limited, hold_voltage
+
+P0 = load_params()
+MODEL = PWAModel(P0)
+
+
+def build(p: object, tmp: Path) -> tuple:
+    write_files(tmp, ukf_sources(p, MODEL))  # type: ignore[arg-type]
+    so = build_shared([tmp / "etc_model.c", tmp / "etc_ukf.c"], [tmp], "etc_ukf")
+    return load(tmp / "etc_ukf.h", so)
+
+
+def recorded_run(seed: int, n: int = 300) -> tuple[list[float], list[float], float]:
+    """theta_meas and u of a CT-plant run under a simple current-limited tracking loop."""
+    plant = ThrottlePlant(P0)
+    u0 = hold_voltage(P0, 30.0)
+    plant.reset_at_rest(30.0, u=u0)
+    sensor = AngleSensor.from_params(P0, outliers={150: 0.33})
+    rng = np.random.default_rng(seed)
+    meas, us, target = [], [], 30.0
+    for k in range(n):
+        if k % 60 == 0:
+            target = float(rng.uniform(15.0, 90.0))
+        e = target - plant.theta_deg
+        u = hold_voltage(P0, plant.theta_deg) + 0.3 * e - 0.02 * plant.omega_rad_s
+        u = current_limited(P0, u, plant.omega_rad_s)
+        meas.append(sensor.read(plant.theta_deg))
+        us.append(u)
+        plant.step(u)
+    return meas, us, u0
+
+
+@pytest.mark.parametrize("load_state", [False, True])
+def test_c_ukf_matches_python_on_replay(load_state: bool, tmp_path: Path) -> None:
+    p = P0.replace("ukf", load_state=load_state)
+    ffi, lib = build(p, tmp_path)
+    meas, us, u0 = recorded_run(seed=3)
+    ref = ThrottleUKF(p, MODEL)
+    ref.init(meas[0], u0)
+    c = ffi.new("etc_ukf_t *")
+    lib.etc_ukf_init(c, meas[0], u0)
+    for y, u in zip(meas, us, strict=True):
+        assert bool(lib.etc_ukf_update(c, y)) == ref.update(y).accepted
+        z = np.array(list(c.z)) / ref.scale
+        assert abs(z[1] - ref.x_si[1]) <= 1e-3  # deg
+        assert abs(z[0] - ref.x_si[0]) <= 1e-2  # rad/s
+        ref.predict(u)
+        lib.etc_ukf_predict(c, u)
+
+
+def test_c_ukf_covariance_failure_path(tmp_path: Path) -> None:
+    ffi, lib = build(P0, tmp_path)
+    c = ffi.new("etc_ukf_t *")
+    lib.etc_ukf_init(c, 30.0, hold_voltage(P0, 30.0))
+    for i in range(9):
+        c.P[i] = -1.0 if i % 4 == 0 else 0.0
+    lib.etc_ukf_predict(c, hold_voltage(P0, 30.0))
+    assert c.cholesky_resets == 1
+    assert all(np.isfinite(list(c.P)))
