@@ -1,0 +1,62 @@
+"""The independent MILP minimum-time check, on the tracking-origin box as target."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from etcgen.config import load_params
+from etcgen.model.pwa import PWAModel
+from etcgen.verification.milp import Target, _solve, min_steps
+from sil.validation import hold_voltage
+
+P = load_params()
+MODEL = PWAModel(P)
+# xbar = [omega, theta, m_f (scaled), u_prev, r]: |omega| <= 1, |r - theta| <= 0.1 (eq. 27)
+T0 = Target(
+    (
+        (
+            np.array(
+                [[1, 0, 0, 0, 0], [-1, 0, 0, 0, 0], [0, -1, 0, 0, 1], [0, 1, 0, 0, -1]], float
+            ),
+            np.array([1.0, 1.0, 0.1, 0.1]),
+        ),
+    )
+)
+
+
+def in_t0(x: np.ndarray, r: float) -> bool:
+    return abs(x[0]) <= 1.0 + 1e-6 and abs(r - x[1]) <= 0.1 + 1e-6
+
+
+@pytest.mark.parametrize(("theta0", "step"), [(40.0, 0.5), (40.0, 1.0), (70.0, -1.0)])
+def test_min_time_plan_is_real_and_minimal(theta0: float, step: float) -> None:
+    u0 = hold_voltage(P, theta0)
+    x0 = np.array([0.0, theta0, 0.0, u0])
+    res = min_steps(P, MODEL, x0, theta0 + step, T0, max_steps=6)
+    assert res.steps is not None
+    # the plan, replayed on the DT model, reaches the target within every limit
+    x, u = x0.copy(), u0
+    for du in res.inputs_du:
+        assert abs(du) <= P.limits.du_max_V + 1e-6
+        u += du
+        assert abs(u) <= P.limits.u_max_V + 1e-6
+        i_a = (P.motor.K_ch * u - P.motor.K_v_V_s_per_rad * x[0]) / P.motor.R_a_ohm
+        assert abs(i_a) <= P.design.i_a_max_A + 1e-6
+        x = MODEL.step(x, u)
+        assert abs(x[0]) <= P.design.omega_max_rad_s + 1e-6
+    assert in_t0(x, theta0 + step)
+    # one step fewer is infeasible
+    if res.steps > 1:
+        assert _solve(P, MODEL, MODEL.to_internal(x0), theta0 + step, T0, res.steps - 1) is None
+    # physical lower bound (throttle-parameters.md): a rest-to-rest move of 0.5 deg or more takes
+    # longer than one 5 ms sample (bang-bang at the current limit: 1 deg ~ 10 ms)
+    assert res.steps >= 2
+
+
+def test_larger_steps_take_no_fewer_steps() -> None:
+    u0 = hold_voltage(P, 40.0)
+    x0 = np.array([0.0, 40.0, 0.0, u0])
+    n = [min_steps(P, MODEL, x0, 40.0 + s, T0, max_steps=6).steps for s in (0.3, 1.0, 2.0)]
+    assert None not in n
+    assert n == sorted(n)
