@@ -238,6 +238,12 @@ class ThrottleParams:
         return c / (2.0 * math.sqrt(self.K_f * self.motor.J_kg_m2))
 
     @property
+    def volt_per_Nm(self) -> float:
+        """Steady voltage per N m of applied torque at rest, R_a / (K_t K_ch) (eqs. 2, 8)."""
+        m = self.motor
+        return m.R_a_ohm / (m.K_t_Nm_per_A * m.K_ch)
+
+    @property
     def no_load_speed(self) -> float:
         """Motor speed at full voltage and no torque, K_ch u_max / K_v [rad/s]."""
         m = self.motor

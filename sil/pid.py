@@ -53,7 +53,7 @@ class PidController:
         self.ffi, self.lib = load(PID_DIR / "etc_pid.h", lib_path)
         g = damping_optimum(p)
         m, s = p.motor, p.spring
-        v_per_Nm = m.R_a_ohm / (m.K_t_Nm_per_A * m.K_ch)
+        v_per_Nm = p.volt_per_Nm
         self.gains = g
         self.params = self.ffi.new(
             "etc_pid_params_t *",

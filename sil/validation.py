@@ -37,8 +37,7 @@ class Trajectory:
 
 def hold_voltage(p: ThrottleParams, theta_deg: float, m_f: float = 0.0) -> float:
     """u that makes the applied torque equal m_f at rest at theta (eqs. 3 and 8)."""
-    m = p.motor
-    return (p.spring_torque(theta_deg) + m_f) * m.R_a_ohm / (m.K_t_Nm_per_A * m.K_ch)
+    return (p.spring_torque(theta_deg) + m_f) * p.volt_per_Nm
 
 
 def _clip_u(p: ThrottleParams, u: Array) -> Array:

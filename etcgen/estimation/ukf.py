@@ -61,8 +61,7 @@ class ThrottleUKF:
         ]
         self.P0 = np.diag((p0_std * self.scale) ** 2)
         self.R = params.sensor.quantum_deg**2 / 12.0 + params.sensor.noise_std_deg**2
-        m = params.motor
-        self.volt_per_Nm = m.R_a_ohm / (m.K_t_Nm_per_A * m.K_ch)  # m_L -> voltage offset
+        self.volt_per_Nm = params.volt_per_Nm  # m_L acts as this voltage offset per N m
         self.cholesky_resets = 0
         self.z = np.zeros(self.n)
         self.P = self.P0.copy()
