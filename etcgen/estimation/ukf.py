@@ -135,7 +135,7 @@ class ThrottleUKF:
         S = float(self.wc @ (dy * dy)) + self.R + model_err**2
         nu = theta_meas_deg - y_mean
         nis = abs(nu) / np.sqrt(S)
-        if nis > self.p.ukf.gate_sigma:
+        if not nis <= self.p.ukf.gate_sigma:  # also rejects NaN and inf
             return UpdateResult(False, float(nis))
         C = dz.T @ (self.wc * dy)
         K = C / S

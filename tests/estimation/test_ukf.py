@@ -110,3 +110,12 @@ def test_covariance_failure_path_resets_to_p0() -> None:
     f.predict(hold_voltage(P, 30.0))
     assert f.cholesky_resets == 1
     assert np.all(np.isfinite(f.P)) and np.all(np.linalg.eigvalsh(f.P) > 0)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_non_finite_measurement_is_rejected(bad: float) -> None:
+    f = ThrottleUKF(P, MODEL)
+    f.init(30.0, hold_voltage(P, 30.0))
+    before = f.x_si.copy()
+    assert not f.update(bad).accepted
+    assert np.array_equal(f.x_si, before)

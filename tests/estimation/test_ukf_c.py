@@ -74,3 +74,13 @@ def test_c_ukf_covariance_failure_path(tmp_path: Path) -> None:
     lib.etc_ukf_predict(c, hold_voltage(P0, 30.0))
     assert c.cholesky_resets == 1
     assert all(np.isfinite(list(c.P)))
+
+
+def test_c_ukf_rejects_non_finite_measurements(tmp_path: Path) -> None:
+    ffi, lib = build(P0, tmp_path)
+    c = ffi.new("etc_ukf_t *")
+    lib.etc_ukf_init(c, 30.0, hold_voltage(P0, 30.0))
+    before = list(c.z)
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        assert lib.etc_ukf_update(c, bad) == 0
+        assert list(c.z) == before
