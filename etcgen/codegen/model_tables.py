@@ -2,9 +2,9 @@
 
 Rows that only restate the domain box are dropped (the C code clips the lookup point to the box
 first, as ``PWAModel.locate`` does), and the rest are reduced to a minimal representation.
-Cells are grouped into buckets by spring segment and friction region (|m_f| <= M_C, above,
-below), decided in C by two comparisons each; within a bucket the cells keep their model order,
-so the lowest-index tie rule of ``PWAModel.locate`` is kept.
+Cells are grouped into buckets by spring segment, spring split (correction b: a few rows decide
+it) and friction region (|m_f| <= M_C, above, below); within a bucket the cells keep their model
+order, so the lowest-index tie rule of ``PWAModel.locate`` is kept.
 """
 
 from __future__ import annotations
@@ -38,6 +38,10 @@ class ModelTables:
     f: Array
     bucket0: list[int]  # bucket b owns bucket_cells[bucket0[b]:bucket0[b+1]]
     bucket_cells: list[int]
+    split_H: Array  # spring-split condition rows (internal), variant v owns split_row0[v]:[v+1]
+    split_h: Array
+    split_row0: list[int]
+    seg_split0: list[int]  # segment s owns the variants seg_split0[s]:seg_split0[s+1]
     box_lo: Array
     box_hi: Array
     theta_lo: float
@@ -69,9 +73,21 @@ def model_tables(model: PWAModel) -> ModelTables:
         rows_H.append(m.A[inner])
         rows_h.append(m.b[inner])
         row0.append(row0[-1] + len(inner))
-    buckets: list[list[int]] = [[] for _ in range(9)]
+    # buckets: (segment, spring split, friction region), cells in model order
+    split_H, split_h, split_row0, seg_split0 = [], [], [0], [0]
+    variant_id: dict[tuple[int, str], int] = {}
+    for seg in Segment:
+        for variant, H, h in model.spring_split_rows(seg):
+            variant_id[(int(seg), variant)] = len(variant_id)
+            nrm = np.linalg.norm(H, axis=1)
+            split_H.append(H / nrm[:, None])
+            split_h.append(h / nrm)
+            split_row0.append(split_row0[-1] + len(h))
+        seg_split0.append(len(variant_id))
+    buckets: list[list[int]] = [[] for _ in range(3 * len(variant_id))]
     for d in model.dynamics:
-        buckets[3 * int(d.segment) + friction_region(d.friction_cell)].append(d.index)
+        v = variant_id[(int(d.segment), d.variant)]
+        buckets[3 * v + friction_region(d.friction_cell)].append(d.index)
     bucket0 = [0]
     for b in buckets:
         bucket0.append(bucket0[-1] + len(b))
@@ -85,6 +101,10 @@ def model_tables(model: PWAModel) -> ModelTables:
         f=np.array([d.f for d in model.dynamics]),
         bucket0=bucket0,
         bucket_cells=[i for b in buckets for i in b],
+        split_H=np.vstack(split_H),
+        split_h=np.concatenate(split_h),
+        split_row0=split_row0,
+        seg_split0=seg_split0,
         box_lo=lo,
         box_hi=hi,
         theta_lo=p.lh_low_deg,

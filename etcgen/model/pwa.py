@@ -289,6 +289,16 @@ class PWAModel:
             out.append((f"~x{j + 1}", rows, (0.0, m_eff)))
         return out
 
+    def spring_split_rows(self, seg: Segment) -> list[tuple[str, Array, Array]]:
+        """The spring splits of a segment as (variant, H, h) in internal coordinates: the
+        conditions {H [x; u] <= h} that select each variant (they partition the segment)."""
+        S = np.append(self.scale, 1.0)
+        out = []
+        for variant, rows, _ in self._spring_splits(seg):
+            H = np.array([r for r, _ in rows]).reshape(-1, NX + 1) / S
+            out.append((variant, H, np.array([c for _, c in rows], dtype=float)))
+        return out
+
     def _make(
         self, index: int, cell: CellSpec, seg: Segment, variant: str, rows: list[Row]
     ) -> Dynamics | None:
