@@ -9,7 +9,7 @@ characteristic polynomial is
   a2 = 1 + K_g K_D, a1 = K_g K_P, a0 = K_g K_I,
 and the damping optimum sets every characteristic ratio D_i = a_i^2 / (a_{i-1} a_{i+1}) to 1/2:
   a2 = a3^2 / (2 a4), a1 = a2^2 / (2 a3), a0 = a1^2 / (2 a2).
-Friction compensation: M_C R_a / (K_t K_ch) sign(e) outside a dead zone of one quantum;
+Friction compensation: 0.7 M_C R_a / (K_t K_ch) sign(e) outside a dead zone of 1.5 quanta;
 limp-home compensation: the spring preload, sign(theta - theta_LH); spring slope feedforward.
 """
 
@@ -22,6 +22,7 @@ from etcgen.config import ThrottleParams
 from sil.cbuild import ROOT, build_shared, load
 
 PID_DIR = ROOT / "firmware" / "pid"
+FRICTION_COMP_SHARE = 0.7  # of M_C: full compensation overshoots (measured 0.16 vs 0.12 deg)
 DEAD_ZONE_QUANTA = 1.5  # friction compensation and integrator dead zone, in quanta
 SETPOINT_WEIGHT = 0.0  # u_P = K_P (b r - theta): b = 0 is I-PD, no overshoot from the PID zeros
 
@@ -64,7 +65,7 @@ class PidController:
                 "ki_V_per_deg_s": g.ki,
                 "kd_V_s_per_deg": g.kd,
                 "td_filter_s": p.T,
-                "u_friction_V": p.friction.M_C_Nm * v_per_Nm,
+                "u_friction_V": FRICTION_COMP_SHARE * p.friction.M_C_Nm * v_per_Nm,
                 "dead_zone_deg": DEAD_ZONE_QUANTA * p.sensor.quantum_deg,
                 "u_lh_V": 0.5 * (s.above_preload_Nm + s.below_preload_Nm) * v_per_Nm,
                 "theta_lh_deg": s.theta_LH_deg,
