@@ -435,9 +435,10 @@ def _composite_cells(model: PWAModel, seg: SpringLine) -> list[CellSpec]:
             cells.append(CellSpec(f"BRK{sg}{j + 1}", [*rows, (-s * w_a, s * w_c)], brk))
             # broke away and stopped again within the sample (s omega+ < 0 after the breakaway):
             # presliding over the sample, the bonds left strained at s M at the stop
-            cells.append(
-                CellSpec(f"BST{sg}{j + 1}", [*rows, (s * w_a, -s * w_c)], ps_T.setting(I_MF, s * M))
-            )
+            # (s (1 - eps) M: just inside presliding, never on the PS/SL boundary, where the
+            # closed cells tie and the synthesis could plan with the other side's dynamics)
+            stuck = ps_T.setting(I_MF, s * (1 - eps) * M)
+            cells.append(CellSpec(f"BST{sg}{j + 1}", [*rows, (s * w_a, -s * w_c)], stuck))
     for s in (1.0, -1.0):
         sg = "+" if s > 0 else "-"
         region = [(-s * E_MF, -M)]  # s m_f >= M
@@ -518,6 +519,7 @@ def _sticking_cells(model: PWAModel, seg: SpringLine) -> list[CellSpec]:
     A[2] = m_a[:NX]  # eq. (14)
     B = np.array([fr.K_m * m_a[NX], 0.0, m_a[NX], 1.0])
     stick = Affine(A, B, np.array([fr.K_m * m_c, 0.0, m_c, 0.0]))
+    inside = (1 - eps) * M  # bonds strained just inside presliding (off the PS/SL boundary)
     for s in (1.0, -1.0):
         sg = "+" if s > 0 else "-"
         region = [(-s * E_MF, -M)]
@@ -527,7 +529,7 @@ def _sticking_cells(model: PWAModel, seg: SpringLine) -> list[CellSpec]:
         cells += [
             CellSpec(f"SL{sg}", [*region, (-s * wa, s * wc)], sl.setting(I_MF, s * (1 + eps) * M)),
             CellSpec(f"STK{sg}", [*cross, (m_a, M - m_c), (-m_a, M + m_c)], stick),
-            CellSpec(f"REV{sg}", [*cross, (s * m_a, -M - s * m_c)], sl.setting(I_MF, s * M)),
-            CellSpec(f"BACK{sg}", [*cross, (-s * m_a, -M + s * m_c)], sl.setting(I_MF, s * M)),
+            CellSpec(f"REV{sg}", [*cross, (s * m_a, -M - s * m_c)], sl.setting(I_MF, s * inside)),
+            CellSpec(f"BACK{sg}", [*cross, (-s * m_a, -M + s * m_c)], sl.setting(I_MF, s * inside)),
         ]
     return cells

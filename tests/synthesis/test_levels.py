@@ -11,13 +11,14 @@ from etcgen.synthesis.invariant import InvariantSet
 from etcgen.synthesis.levels import Levels, image_box, levels
 
 N_LEVELS = 2
+CAP = 60  # one-step sets kept per level in the small test configuration
 MEMBER_TOL = 1e-6  # slack for sampled membership after one step (internal units)
 SLACK = 1e-9
 
 
 @pytest.fixture(scope="module")
 def lv(aug: AugmentedSystem, xi: InvariantSet) -> Levels:
-    return levels(aug, xi, N_LEVELS, cap=30)
+    return levels(aug, xi, N_LEVELS, cap=CAP)
 
 
 def sample_level(lv: Levels, z: int, n: int, seed: int) -> np.ndarray:
@@ -46,7 +47,7 @@ def constraints_hold(aug: AugmentedSystem, X: np.ndarray, du: np.ndarray) -> np.
 def test_levels_are_built(lv: Levels) -> None:
     assert lv.n_levels == N_LEVELS
     for lev in lv.levels:
-        assert 0 < len(lev.H) == len(lev.pieces) <= 30
+        assert 0 < len(lev.H) == len(lev.pieces) <= CAP
         assert 0.0 <= lev.stats["capped_loss"] <= 1.0
 
 
