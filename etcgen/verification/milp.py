@@ -29,6 +29,10 @@ Array = NDArray[np.float64]
 
 MILP_TIME_LIMIT_S = 60.0
 BIG_M_PAD = 1.0  # added to every big-M bound (internal units)
+#: The active cell must hold the state this far inside (normalised rows, internal units): the
+#: closed cells share facets, and a plan on a facet could use a dynamics that the model's
+#: lowest-index tie rule would not apply there.
+CELL_MARGIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -158,7 +162,7 @@ def _solve(
             d = model.dynamics[i]
             dv = idx[("d", k, i)]
             integrality[dv], lb[dv], ub[dv] = 1, 0, 1
-            # cell rows with big-M: H [x; u_prev + du] <= h + M (1 - delta)
+            # cell rows with big-M: H [x; u_prev + du] <= h - margin + M (1 - delta)
             row_max = np.where(d.H > 0, d.H * zhi, d.H * zlo).sum(axis=1)
             for q in range(len(d.h)):
                 big = max(row_max[q] - d.h[q], 0.0) + BIG_M_PAD
@@ -166,7 +170,7 @@ def _solve(
                 co[xs + 3] += d.H[q, NX]
                 co[du] = d.H[q, NX]
                 co[dv] = big
-                add(co, -np.inf, d.h[q] + big)
+                add(co, -np.inf, d.h[q] - CELL_MARGIN + big)
             # z = delta * (A x + B u + f): |z - (A x + B u + f)| <= M (1 - delta), |z| <= M delta
             y_lo, y_hi = _propagate(model, [i], los[k], his[k], zlo[NX], zhi[NX])
             zs = idx[("z", k, i)]
