@@ -15,6 +15,8 @@ from typing import Any
 
 from etcgen import __version__
 from etcgen.config import ConfigError, ThrottleParams, load_params
+from etcgen.synthesis.artifact import ArtifactError
+from etcgen.synthesis.controller import DEFAULT_CACHE
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -35,7 +37,131 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--seed", type=int, default=1, help="seed of the input generator (validate)")
     m.add_argument("--plot", metavar="DIR", default=None, help="write PNG figures to DIR")
     m.set_defaults(func=cmd_model)
+
+    s = sub.add_parser("synth", help="synthesise the time-optimal law (Sec. IV) into an artifact")
+    _common(s)
+    s.add_argument("--out", metavar="FILE", default=None, help="also write the artifact here")
+    s.add_argument("--cache", metavar="DIR", default=str(DEFAULT_CACHE), help="artifact cache")
+    s.add_argument("--force", action="store_true", help="synthesise even if cached")
+    s.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    s.add_argument(
+        "--scheduler", metavar="ADDRESS", default=None, help="dask.distributed scheduler address"
+    )
+    s.add_argument("--levels", type=int, default=None, help="override design.levels")
+    s.add_argument("--plot", metavar="DIR", default=None, help="cuts through X^I..X^N (Fig. 8)")
+    s.add_argument("--quiet", action="store_true", help="no progress bars")
+    s.set_defaults(func=cmd_synth)
+
+    v = sub.add_parser("verify", help="check an artifact against the DT model (and a MILP)")
+    _common(v)
+    v.add_argument("--controller", metavar="FILE", default=None, help="artifact (default: cache)")
+    v.add_argument("--quick", action="store_true", help="smaller samples (as CI)")
+    v.set_defaults(func=cmd_verify)
     return ap
+
+
+def _executor(args: argparse.Namespace) -> Any:
+    """A context manager yielding the executor of --jobs / --scheduler (None: inline)."""
+    import contextlib
+    from concurrent.futures import ProcessPoolExecutor
+
+    if args.scheduler:
+        try:
+            from distributed import Client
+        except ImportError as exc:
+            raise ConfigError(
+                "--scheduler needs the dask extra: pip install 'etcgen[dask]'"
+            ) from exc
+        return contextlib.closing(Client(args.scheduler)), True
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs = {args.jobs}: must be at least 1")
+    if args.jobs == 1:
+        return contextlib.nullcontext(None), False
+    return ProcessPoolExecutor(args.jobs), False
+
+
+def _synth_summary(art: Any, path: Path, reused: bool) -> dict[str, Any]:
+    m = art.meta
+    out = {
+        "controller": str(path),
+        "reused": reused,
+        "param_hash": m["param_hash"],
+        "artifact_sha256": art.digest(),
+        "levels_reached": m["levels_reached"],
+        "regions_per_level": m["regions_per_level"],
+        "regions": m["regions"],
+        "distinct_hyperplanes": m["distinct_hyperplanes"],
+        "row_refs": m["row_refs"],
+        "xi_pieces": m["xi_pieces"],
+        "dynamics_used": m["dynamics_used"],
+    }
+    log = path.with_suffix(".log.json")
+    if log.exists():
+        L = json.loads(log.read_text())
+        out["seconds"] = L["seconds"]
+        out["lps"] = L["lps"]
+        out["polytopes_per_level"] = [int(s["kept"]) for s in L["levels"]]
+        out["sampled_loss_per_level"] = [s["capped_loss"] for s in L["levels"]]
+    return out
+
+
+def cmd_synth(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
+    import shutil
+
+    from etcgen.synthesis.controller import cached_synthesis
+    from etcgen.synthesis.progress import Progress
+
+    if args.levels is not None:
+        p = p.replace("design", levels=args.levels)
+    ctx, is_dask = _executor(args)
+    with ctx as ex:
+        executor = ex.get_executor() if is_dask else ex
+        art, path, reused = cached_synthesis(
+            p, args.cache, executor, Progress(not (args.quiet or args.json)), args.force
+        )
+    out = _synth_summary(art, path, reused)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(path, args.out)
+        out["written"] = args.out
+    if args.plot:
+        from etcgen.synthesis.plots import plot_levels
+
+        out["plots"] = [str(f) for f in plot_levels(art, Path(args.plot))]
+    if not args.json:
+        print(_format_synth(out))
+    return out
+
+
+def _format_synth(out: dict[str, Any]) -> str:
+    lines = [
+        f"controller {out['controller']} ({'cached' if out['reused'] else 'synthesised'})",
+        f"  levels reached {out['levels_reached']}, regions per level (0 = X^I) "
+        f"{out['regions_per_level']}, {out['regions']} regions in all",
+        f"  distinct hyperplanes {out['distinct_hyperplanes']} (paper: 9221 regions, 14 624)",
+    ]
+    if "seconds" in out:
+        lines.append(f"  {out['seconds']['total']:.1f} s, {out['lps']} LPs")
+    return "\n".join(lines)
+
+
+def cmd_verify(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
+    from etcgen.synthesis.artifact import load
+    from etcgen.synthesis.controller import cache_path
+    from etcgen.verification.checks import verify
+
+    path = Path(args.controller) if args.controller else cache_path(p)
+    if not path.exists():
+        raise ConfigError(f"--controller {path}: no such file (run `etcgen synth` first)")
+    res = verify(load(path), quick=args.quick)
+    if not args.json:
+        for name, r in res.items():
+            if isinstance(r, dict):
+                brief = {k: v for k, v in r.items() if not isinstance(v, list)}
+                print(f"{name}: {brief}")
+        print("PASSED" if res["passed"] else "FAILED")
+    res["exit_status"] = 0 if res["passed"] else 1
+    return res
 
 
 def cmd_model(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
@@ -70,10 +196,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         params = load_params(args.config)
         out = args.func(args, params)
-    except ConfigError as exc:
+    except (ConfigError, ArtifactError) as exc:
         print(f"etcgen: error: {exc}", file=sys.stderr)
         return 2
     if args.json:
         json.dump(out, sys.stdout, indent=2, sort_keys=True)
         sys.stdout.write("\n")
-    return 0
+    return int(out.get("exit_status", 0))

@@ -129,6 +129,8 @@ class Design:
     armature_model: str = _choice("delay", "static")
     stop_model: str = _choice("composite", "sticking")
     switch_subdivisions: int = _num(1, 8, "sub-intervals per sample")
+    target_margin: float = _num(0.0, 0.1, "internal units (deg, rad/s, V, scaled N m)")
+    level_cap: int = _num(1, 100000, "regions per level")
 
 
 @dataclass(frozen=True)

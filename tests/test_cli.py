@@ -43,3 +43,55 @@ def test_model_validate_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[s
 def test_bad_option_value_is_a_user_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["model", "--validate", "--trajectories", "0"]) == 2
     assert "--trajectories = 0" in capsys.readouterr().err
+
+
+def tiny_config(tmp_path: Path, **design: object) -> Path:
+    """The default file with a small synthesis (1 level, few regions, one sub-interval)."""
+    import re
+
+    from etcgen.config import default_config_path
+
+    head, rest = default_config_path().read_text().split("[design]")
+    section, tail = rest.split("[ukf]")
+    values = {"levels": 1, "level_cap": 15, "switch_subdivisions": 1, **design}
+    for k, v in values.items():
+        section, n = re.subn(rf"^{k} = [^#\n]*", f"{k} = {v} ", section, flags=re.M)
+        assert n == 1, k
+    path = tmp_path / "tiny.toml"
+    path.write_text(f"{head}[design]{section}[ukf]{tail}")
+    return path
+
+
+def test_synth_verify_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tiny_config(tmp_path)
+    args = ["--config", str(cfg), "--json"]
+    cache = ["--cache", str(tmp_path / "cache")]
+    out_file = tmp_path / "law.npz"
+    assert main(["synth", *args, *cache, "--out", str(out_file), "--plot", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["reused"] is False and out["levels_reached"] == 1
+    assert out["regions"] == sum(out["regions_per_level"])
+    assert out["polytopes_per_level"] == out["regions_per_level"][1:]
+    assert out["lps"] > 0 and out["seconds"]["total"] > 0
+    assert out_file.read_bytes() == Path(out["controller"]).read_bytes()
+    assert Path(out["plots"][0]).stat().st_size > 10_000
+    assert main(["synth", *args, *cache]) == 0  # second run: from the cache
+    again = json.loads(capsys.readouterr().out)
+    assert again["reused"] is True and again["artifact_sha256"] == out["artifact_sha256"]
+    rc = main(["verify", *args, "--controller", str(out_file), "--quick"])
+    res = json.loads(capsys.readouterr().out)
+    assert res["invariance"]["passed"] and res["closed_loop"]["passed"]
+    assert rc == res["exit_status"] == (0 if res["passed"] else 1)
+
+
+def test_synth_infeasible_current_limit(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tiny_config(tmp_path, i_a_max_A=0.5)
+    assert main(["synth", "--config", str(cfg), "--cache", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "design.i_a_max_A" in err and "0.5" in err
+    assert not list(tmp_path.glob("controller-*"))  # nothing half-written
+
+
+def test_verify_missing_controller(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["verify", "--controller", str(tmp_path / "none.npz")]) == 2
+    assert "no such file" in capsys.readouterr().err

@@ -23,7 +23,7 @@ from .lp import (
     reset_lp_count,
     solve_lp,
 )
-from .polytope import GeometryError, Polytope, box_support, intersect_all
+from .polytope import GeometryError, Polytope, box_support, intersect_all, propagate_box
 from .union import (
     PolytopeUnion,
     covers,
@@ -49,6 +49,7 @@ __all__ = [
     "lp_count",
     "lp_stats",
     "merge_convex_pairs",
+    "propagate_box",
     "remove_covered",
     "reset_lp_count",
     "solve_lp",

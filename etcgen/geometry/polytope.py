@@ -69,6 +69,30 @@ def box_support(A: FloatArray, lo: FloatArray, hi: FloatArray) -> tuple[FloatArr
     return np.minimum(at_lo, at_hi).sum(axis=1), np.maximum(at_lo, at_hi).sum(axis=1)
 
 
+def propagate_box(
+    A: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray, sweeps: int = 3
+) -> tuple[FloatArray, FloatArray]:
+    """An outer box of ``{x : A x <= b} ∩ [lo, hi]`` by bound propagation (no LP).
+
+    Each sweep tightens every variable j by every row i with ``a_ij != 0``:
+    ``a_ij x_j <= b_i - sum_{k != j} min(a_ik x_k)``. The result contains the polytope
+    (it is exact on boxes, looser on slanted polytopes); ``lo > hi`` somewhere means empty.
+    """
+    lo, hi = np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64)
+    for _ in range(sweeps):
+        with np.errstate(invalid="ignore"):
+            at_lo = np.where(A == 0.0, 0.0, A * lo)
+            at_hi = np.where(A == 0.0, 0.0, A * hi)
+        mins = np.minimum(at_lo, at_hi)
+        rest = b[:, None] - (mins.sum(axis=1, keepdims=True) - mins)  # without term j
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = rest / A
+        up = np.where(A > 0, bound, np.inf).min(axis=0)
+        dn = np.where(A < 0, bound, -np.inf).max(axis=0)
+        hi, lo = np.minimum(hi, up), np.maximum(lo, dn)
+    return lo, hi
+
+
 def _chebyshev_arrays(A: FloatArray, b: FloatArray) -> tuple[FloatArray, float]:
     """Chebyshev ball of ``{x : A x <= b}`` for unit-norm rows ``A`` (m >= 1).
 

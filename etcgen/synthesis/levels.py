@@ -26,24 +26,26 @@ kept set of the same or a lower level contains.
 
 from __future__ import annotations
 
+import heapq
 import time
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.geometry import Polytope, PolytopeUnion, lp_count
+from etcgen.geometry import Polytope, PolytopeUnion, lp_count, propagate_box
 from etcgen.synthesis.augmented import I_UP, NXB, AugmentedSystem
 from etcgen.synthesis.invariant import MIN_PIECE_RADIUS, InvariantSet
+from etcgen.synthesis.progress import Progress
+from etcgen.synthesis.tasks import chunks, hits_task, pre_task, project_task, run_tasks
 
 Array = NDArray[np.float64]
 
-#: New one-step sets kept per level (at most).
-LEVEL_CAP = 40
 #: Hit-and-run samples per candidate one-step set that form the ranking pool (not a proof).
 POOL_PER_SET = 16
 #: The ranking pool is subsampled to at most this many states (ranking cost ~ candidates x pool).
-POOL_MAX = 12000
+POOL_MAX = 20000
 #: An interval [a, b] with a <= b + INTERVAL_TOL (volts) counts as non-empty online: the DT
 #: successor of a kept H may land on the boundary of a piece of the level below, where the
 #: exact interval degenerates to a point and rounding makes it empty by ~1e-12.
@@ -56,7 +58,7 @@ MEMBER_TOL = 1e-7
 #: weight of each in the greedy ranking (steps from rest are what the controller is judged by).
 REST_SAMPLES = 4000
 REST_OFFSET_DEG = 5.0
-REST_WEIGHT = 4.0
+REST_WEIGHT = 8.0
 
 
 @dataclass
@@ -67,6 +69,7 @@ class Level:
     H: list[tuple[int, Polytope]]
     pieces: PolytopeUnion  # proj H, same order as H
     stats: dict[str, float] = field(default_factory=dict)
+    switches: list[int] = field(default_factory=list)  # dynamics switches along each plan
 
 
 @dataclass
@@ -198,18 +201,85 @@ def reachable_pairs(
 
 # ---- one level -------------------------------------------------------------------------------
 
+#: Pairs per pre() task and candidates per hits task (work-unit sizes for the executor).
+PRE_CHUNK = 48
+HITS_CHUNK = 256
+#: Projections per greedy batch (computed in parallel, then accepted one by one, exactly).
+PROJ_BATCH = 16
+#: The greedy selection stops when a candidate would add less than this share of the
+#: reachable pool weight (its piece would be too small to matter).
+MIN_GAIN_SHARE = 2e-4
+#: Ranking preference for fewer dynamics switches along the plan (Sec. IV-B, "fewer
+#: switches"): a candidate's gain is divided by (1 + SWITCH_PENALTY * switches).
+SWITCH_PENALTY = 0.05
 
-def _pool(cands: list[tuple[int, Polytope]], per_set: int, rng: np.random.Generator) -> Array:
-    """Hit-and-run samples of the candidate H sets, projected onto xbar."""
-    rows = []
-    for _, H in cands:
-        c = H.chebyshev()[0]
-        try:
-            S = H.sample_hit_and_run(per_set, rng, burn_in=20, thin=2, n_chains=8)
-        except ValueError:
-            S = c[None, :]
-        rows.append(np.vstack([c[None, :], S])[:, :NXB])
-    return np.vstack(rows) if rows else np.zeros((0, NXB))
+
+@dataclass
+class Candidate:
+    """A one-step set H of dynamics i into target piece j, with ranking samples."""
+
+    i: int
+    j: int
+    H: Polytope
+    samples: Array
+    switches: int
+
+
+def _candidates(
+    aug: AugmentedSystem,
+    pairs: list[tuple[int, int]],
+    targets: PolytopeUnion,
+    target_switches: list[int],
+    target_dyn: list[int],
+    z: int,
+    seed: int,
+    executor: Executor | None,
+    progress: Progress | None,
+) -> list[Candidate]:
+    """pre(i, T_j ⊖ margin) for every pair, in parallel chunks, in pair order."""
+    tarr = [(T.A, T.b) for T in targets]
+    margin = aug.params.design.target_margin
+    work = chunks(pairs, PRE_CHUNK)
+    args = [
+        (aug.params, list(c), tarr, margin, POOL_PER_SET, (seed, z, k)) for k, c in enumerate(work)
+    ]
+    tick = None if progress is None else progress.stage("one-step sets", len(args), z)
+    res = run_tasks(executor, pre_task, args, tick)
+    out = []
+    for c, r in zip(work, res, strict=True):
+        for k, A, b, S in r:
+            i, j = c[k]
+            sw = target_switches[j] + int(target_dyn[j] >= 0 and target_dyn[j] != i)
+            out.append(Candidate(i, j, Polytope(A, b), S, sw))
+    return out
+
+
+def _rank_boxes(cands: list[Candidate], cell_boxes: list[tuple[Array, Array]]) -> Array:
+    """Outer boxes (over xbar) of the candidates: their cell's box tightened by bound
+    propagation through H's rows (valid: every state of proj H lies in its box)."""
+    boxes = np.empty((len(cands), 2, NXB))
+    for k, c in enumerate(cands):
+        lo, hi = propagate_box(c.H.A, c.H.b, *cell_boxes[c.i])
+        boxes[k] = lo[:NXB] - BOX_TOL, hi[:NXB] + BOX_TOL
+    return boxes
+
+
+def _hits(
+    cands: list[Candidate],
+    cell_boxes: list[tuple[Array, Array]],
+    pool: Array,
+    executor: Executor | None,
+    progress: Progress | None,
+    z: int,
+) -> NDArray[np.bool_]:
+    """hits[k, p]: candidate k controls pool state p (see ``hits_task``)."""
+    if not cands or pool.shape[0] == 0:
+        return np.zeros((len(cands), pool.shape[0]), dtype=bool)
+    boxes = _rank_boxes(cands, cell_boxes)
+    idx = chunks(list(range(len(cands))), HITS_CHUNK)
+    args = [([(cands[k].H.A, cands[k].H.b) for k in c], boxes[list(c)], pool) for c in idx]
+    tick = None if progress is None else progress.stage("ranking", len(args), z)
+    return np.vstack(run_tasks(executor, hits_task, args, tick))
 
 
 def sample_rest(
@@ -228,70 +298,104 @@ def sample_rest(
     return X[aug.P.contains_points(X)]
 
 
-def _hits(cands: list[tuple[int, Polytope]], X: Array) -> NDArray[np.bool_]:
-    """hits[k, p]: candidate k gives a non-empty du interval at pool state p."""
-    out = np.zeros((len(cands), X.shape[0]), dtype=bool)
-    for k, (_, H) in enumerate(cands):
-        lo, hi = H.interval(X)
-        out[k] = lo <= hi
-    return out
+def _pool(
+    aug: AugmentedSystem, cands: list[Candidate], lower: PolytopeUnion, rng: np.random.Generator
+) -> tuple[Array, Array]:
+    """Ranking pool (states, weights): candidate samples and resting states, outside lower."""
+    S = np.vstack([c.samples for c in cands]) if cands else np.zeros((0, NXB))
+    if S.shape[0] > POOL_MAX - REST_SAMPLES:
+        S = S[np.sort(rng.choice(S.shape[0], POOL_MAX - REST_SAMPLES, replace=False))]
+    rest = sample_rest(aug, REST_SAMPLES, REST_OFFSET_DEG, rng)
+    weight = np.r_[np.ones(S.shape[0]), np.full(rest.shape[0], REST_WEIGHT)]
+    pool = np.vstack([S, rest])
+    if len(lower) and pool.shape[0]:
+        out = ~lower.contains_points(pool, MEMBER_TOL)
+        pool, weight = pool[out], weight[out]
+    return pool, weight
+
+
+def _greedy_batch(
+    hits: NDArray[np.bool_],
+    weight: Array,
+    left: NDArray[np.bool_],
+    heap: list[tuple[float, int]],
+    penalty: Array,
+    min_gain: float,
+    size: int,
+) -> list[int]:
+    """Next ``size`` candidates of the lazy greedy cover (gains only shrink, so a refreshed
+    top that still beats the next stale bound is the true best). Within a batch the states
+    of chosen candidates count as covered by their hits; ties go to the lower index."""
+    batch: list[int] = []
+    tmp = left.copy()
+    while heap and len(batch) < size:
+        _, k = heapq.heappop(heap)
+        g = float((hits[k] & tmp) @ weight) / penalty[k]
+        if heap and g < -heap[0][0] - 1e-12:
+            heapq.heappush(heap, (-g, k))
+            continue
+        if g < min_gain:
+            heap.clear()
+            break
+        batch.append(k)
+        tmp &= ~hits[k]
+    return batch
 
 
 def next_level(
     aug: AugmentedSystem,
     boxes: list[tuple[Array, Array]],
     targets: PolytopeUnion,
+    target_switches: list[int],
+    target_dyn: list[int],
     lower: PolytopeUnion,
     z: int,
-    cap: int = LEVEL_CAP,
-    per_set: int = POOL_PER_SET,
+    cap: int,
     seed: int = 0,
-    rest_samples: int = REST_SAMPLES,
+    executor: Executor | None = None,
+    progress: Progress | None = None,
 ) -> Level:
     """Level z from the pieces of level z-1 (``targets``) and all lower pieces (``lower``)."""
     t0, lp0 = time.perf_counter(), lp_count()
-    rng = np.random.default_rng(seed + 1000 * z)
+    rng = np.random.default_rng((seed, z))
     pairs = reachable_pairs(aug, boxes, targets)
-    cands: list[tuple[int, Polytope]] = []
-    for i, j in pairs:
-        H = aug.pre(i, targets[j])
-        if H is not None:
-            cands.append((i, H))
+    cands = _candidates(
+        aug, pairs, targets, target_switches, target_dyn, z, seed, executor, progress
+    )
     t_pre = time.perf_counter() - t0
-    pool = _pool(cands, per_set, rng)
-    if pool.shape[0] > POOL_MAX - rest_samples:
-        pool = pool[rng.choice(pool.shape[0], max(0, POOL_MAX - rest_samples), replace=False)]
-    rest = sample_rest(aug, rest_samples, REST_OFFSET_DEG, rng)
-    weight = np.r_[np.ones(pool.shape[0]), np.full(rest.shape[0], REST_WEIGHT)]
-    pool = np.vstack([pool, rest])
-    if len(lower) and pool.shape[0]:
-        out = ~lower.contains_points(pool, MEMBER_TOL)
-        pool, weight = pool[out], weight[out]
-    hits = _hits(cands, pool)
+    pool, weight = _pool(aug, cands, lower, rng)
+    hits = _hits(cands, boxes, pool, executor, progress, z)
     reach = hits.any(axis=0) if hits.size else np.zeros(pool.shape[0], dtype=bool)
+    penalty = 1.0 + SWITCH_PENALTY * np.array([c.switches for c in cands], dtype=float)
+    gain0 = (hits @ weight) / penalty if hits.size else np.zeros(0)
+    heap = [(-float(g), k) for k, g in enumerate(gain0) if g > 0]
+    heapq.heapify(heap)
+    min_gain = MIN_GAIN_SHARE * float(weight[reach].sum())
     left = np.ones(pool.shape[0], dtype=bool)
-    kept_H: list[tuple[int, Polytope]] = []
+    kept: list[Candidate] = []
     kept_R: list[Polytope] = []
     n_proj = 0
-    while len(kept_H) < cap and hits.size:
-        gain = (hits & left) @ weight
-        k = int(np.argmax(gain))
-        if gain[k] == 0:
+    tick = None if progress is None else progress.stage("projections", cap, z)
+    while len(kept) < cap:
+        batch = _greedy_batch(hits, weight, left, heap, penalty, min_gain, PROJ_BATCH)
+        if not batch:
             break
-        i, H = cands[k]
-        R = aug.proj(H)
-        n_proj += 1
-        hits[k] = False  # never chosen again
-        if R.is_canonical_empty or R.chebyshev()[1] <= MIN_PIECE_RADIUS:
-            continue
-        # exact bookkeeping: pool states now covered are those in R (not only the hits)
-        inside = R.contains_points(pool, MEMBER_TOL)
-        witness = left & inside
-        if not witness.any():  # R adds no sampled state: covered as far as samples see
-            continue
-        left &= ~inside
-        kept_H.append((i, H))
-        kept_R.append(R.minimal())
+        Rs = run_tasks(executor, project_task, [([(cands[k].H.A, cands[k].H.b)],) for k in batch])
+        n_proj += len(batch)
+        for k, (((HA, Hb), (A, b)),) in zip(batch, Rs, strict=True):
+            R = Polytope(A, b)
+            if len(kept) >= cap or R.is_canonical_empty or R.chebyshev()[1] <= MIN_PIECE_RADIUS:
+                continue
+            # exact bookkeeping: the states now covered are those in R (not only the hits)
+            inside = R.contains_points(pool, MEMBER_TOL)
+            if not (left & inside).any():  # R adds no sampled state: covered as samples see
+                continue
+            left &= ~inside
+            cands[k].H = Polytope(HA, Hb)
+            kept.append(cands[k])
+            kept_R.append(R)
+            if tick is not None:
+                tick(1)
     lost = reach & left
     is_rest = weight == REST_WEIGHT
     stats = {
@@ -299,48 +403,48 @@ def next_level(
         "candidates": float(len(cands)),
         "pool": float(pool.shape[0]),
         "projections": float(n_proj),
-        "kept": float(len(kept_H)),
+        "kept": float(len(kept)),
         "capped_loss": float(lost.sum() / max(1, reach.sum())),
         "capped_loss_rest": float((lost & is_rest).sum() / max(1, (reach & is_rest).sum())),
         "seconds_pre": t_pre,
         "seconds": time.perf_counter() - t0,
         "lps": float(lp_count() - lp0),
     }
-    return Level(z, kept_H, PolytopeUnion(kept_R, NXB), stats)
+    H = [(c.i, c.H) for c in kept]
+    return Level(z, H, PolytopeUnion(kept_R, NXB), stats, [c.switches for c in kept])
 
 
 def levels(
     aug: AugmentedSystem,
     XI: InvariantSet,
     n_levels: int,
-    cap: int = LEVEL_CAP,
-    per_set: int = POOL_PER_SET,
+    cap: int | None = None,
     seed: int = 0,
+    executor: Executor | None = None,
+    progress: Progress | None = None,
     time_budget_s: float = np.inf,
-    verbose: bool = False,
 ) -> Levels:
     """X^1..X^N (eqs. 36-38) as kept unions of exact one-step sets; see the module doc.
 
-    Stops early if a level adds nothing (the kept union stopped growing) or when the
-    elapsed time exceeds ``time_budget_s`` after a level.
+    ``cap``: regions kept per level (default ``design.level_cap``). Stops early if a level
+    adds nothing or when the elapsed time exceeds ``time_budget_s`` after a level. The
+    result does not depend on ``executor`` (tasks are deterministic and kept in order).
     """
+    cap = aug.params.design.level_cap if cap is None else cap
     t0, lp0 = time.perf_counter(), lp_count()
     boxes = cell_boxes(aug)
     out = Levels(aug, XI, [])
     targets = XI.pieces
+    sw, dyn = [0] * len(targets), [-1] * len(targets)
     for z in range(1, n_levels + 1):
-        lev = next_level(aug, boxes, targets, out.union(z - 1), z, cap, per_set, seed)
-        if verbose:
-            s = lev.stats
-            print(
-                f"level {z}: kept {len(lev.H)} of {int(s['candidates'])} candidates, "
-                f"{s['seconds']:.1f} s, {int(s['lps'])} LPs, loss {s['capped_loss']:.3f}",
-                flush=True,
-            )
+        lower = out.union(z - 1)
+        lev = next_level(aug, boxes, targets, sw, dyn, lower, z, cap, seed, executor, progress)
+        if progress is not None:
+            progress.level_done(z, lev.stats)
         if not lev.H:
             break
         out.levels.append(lev)
-        targets = lev.pieces
+        targets, sw, dyn = lev.pieces, lev.switches, [i for i, _ in lev.H]
         if time.perf_counter() - t0 > time_budget_s:
             break
     out.stats = {"seconds": time.perf_counter() - t0, "lps": float(lp_count() - lp0)}

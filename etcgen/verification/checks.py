@@ -1,0 +1,346 @@
+"""Checks of a controller artifact against the DT PWA model (what `etcgen verify` runs).
+
+Every check drives the reference law (:class:`etcgen.synthesis.law.ReferenceLaw`, which reads
+only the artifact) on the DT model of the artifact's own parameters and counts failures:
+
+- ``invariance``: states of X^I (hit-and-run per piece, plus points near the facets): the law
+  stays at level 0, its du meets every constraint and the successor lies in X^I.
+- ``closed_loop``: from sampled states of level z the law reaches X^I in exactly z steps (the
+  level drops by one each step), then stays 200 steps; no constraint violated.
+- ``rest_coverage``: on an r grid, resting states at r +- d for every d <= 2 deg lie within
+  level N; the largest covered step from rest per r.
+- ``resting_in_xi``: resting equilibria theta = r on an r grid lie in X^I.
+- ``prefilter``: DT closed loop with the paper's prefilter for steps up to 15 deg from rest
+  never leaves the covered set and settles in X^I.
+- ``optimality``: the MILP minimum steps (etcgen.verification.milp) against the table level.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from etcgen.config import params_from_dict
+from etcgen.control.prefilter import Prefilter
+from etcgen.geometry import Polytope
+from etcgen.synthesis.artifact import ControllerArtifact
+from etcgen.synthesis.augmented import I_R, I_TH, I_UP, I_W, NXB, AugmentedSystem
+from etcgen.synthesis.law import OUTSIDE, ReferenceLaw
+from etcgen.verification.milp import Target, min_steps
+
+Array = NDArray[np.float64]
+
+#: Slack on the constraints of Sec. IV-A when checking a law's input (V, A, rad/s, deg).
+CONSTRAINT_SLACK = 1e-9
+#: Membership slack for "successor in X^I" (internal units).
+XI_SLACK = 1e-7
+STAY_STEPS = 200
+REST_GRID_DEG = 0.05
+REST_STEP_DEG = 2.0
+PREFILTER_STEPS_DEG = (0.2, 1.0, 2.0, 5.0, 10.0, 15.0)
+PREFILTER_SAMPLES = 80  # 400 ms
+#: States of the optimality check lie this far inside their region (internal units).
+INTERIOR_DEPTH = 1e-6
+
+
+@dataclass
+class Verifier:
+    """The artifact, its law, and the DT model it was synthesised on."""
+
+    art: ControllerArtifact
+    aug: AugmentedSystem = field(init=False)
+    law: ReferenceLaw = field(init=False)
+    xi: list[Polytope] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.aug = AugmentedSystem(params_from_dict(self.art.meta["params"]))
+        self.law = ReferenceLaw(self.art)
+        self.xi = self.art.xi_pieces()
+
+    # ---- helpers ------------------------------------------------------------------------
+    def to_si(self, X: Array) -> Array:
+        return self.aug.to_si(X)
+
+    def in_xi(self, X: Array) -> NDArray[np.bool_]:
+        out = np.zeros(X.shape[0], dtype=bool)
+        for P in self.xi:
+            out |= P.contains_points(X, XI_SLACK)
+        return out
+
+    def constraints_ok(self, X: Array, du: Array) -> NDArray[np.bool_]:
+        """Sec. IV-A constraints (design limits) for internal states X and inputs du."""
+        p, m = self.aug.params, self.aug.params.motor
+        x = self.to_si(X)
+        u = x[:, I_UP] + du
+        i_a = (m.K_ch * u - m.K_v_V_s_per_rad * x[:, I_W]) / m.R_a_ohm  # eq. (8)
+        s = CONSTRAINT_SLACK
+        ok = np.abs(i_a) <= p.design.i_a_max_A + s
+        ok &= np.abs(u) <= p.limits.u_max_V + s
+        ok &= np.abs(du) <= p.limits.du_max_V + s
+        ok &= np.abs(x[:, I_W]) <= p.design.omega_max_rad_s + s
+        t = p.travel
+        for k in (I_TH, I_R):
+            ok &= (x[:, k] >= t.theta_min_deg - s) & (x[:, k] <= t.theta_max_deg + s)
+        return ok
+
+    def apply(self, X: Array) -> tuple[Array, NDArray[np.intp]]:
+        """du and level of the law for internal states X."""
+        res = self.law(self.to_si(X))
+        return res.du, res.level
+
+    # ---- samples ------------------------------------------------------------------------
+    def sample_region(self, k: int, n: int, rng: np.random.Generator) -> Array:
+        """n states (internal xbar) of the projection of region k (hit-and-run in H)."""
+        H = self.art.region(k)
+        try:
+            return H.sample_hit_and_run(n, rng, burn_in=30, thin=3, n_chains=8)[:, :NXB]
+        except ValueError:
+            return H.chebyshev()[0][None, :NXB]
+
+    def sample_xi(self, n: int, rng: np.random.Generator) -> Array:
+        """Hit-and-run samples per X^I piece and points just inside its facets."""
+        per = max(2, n // (2 * len(self.xi)))
+        out = []
+        for P in self.xi:
+            S = P.sample_hit_and_run(per, rng, burn_in=30, thin=3, n_chains=8)
+            c = P.chebyshev()[0]
+            # near facets: from the centre towards random samples, to 1e-6 of the boundary
+            D = S - c
+            AD = D @ P.A.T
+            slack = P.b - P.A @ c
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.min(np.where(AD > 0, slack / AD, np.inf), axis=1)
+            near = c + D * (t - 1e-6 / np.maximum(np.linalg.norm(D, axis=1), 1e-12))[:, None]
+            out += [S, near[np.isfinite(near).all(axis=1)]]
+        return np.vstack(out)[:n]
+
+    def resting(self, theta: Array, r: Array) -> Array:
+        rows = [self.aug.resting_state(t, q) for t, q in zip(theta, r, strict=True)]
+        return np.array(rows).reshape(-1, NXB)
+
+    # ---- checks -------------------------------------------------------------------------
+    def invariance(self, n: int = 10000, seed: int = 1) -> dict[str, Any]:
+        X = self.sample_xi(n, np.random.default_rng(seed))
+        X = X[self.in_xi(X)]
+        du, lev = self.apply(X)
+        at0 = lev == 0
+        ok = at0 & self.constraints_ok(X, du)
+        succ = self.aug.step(X[ok], du[ok])
+        ins = self.in_xi(succ)
+        return {
+            "states": int(X.shape[0]),
+            "not_level_0": int((~at0).sum()),
+            "constraint_violations": int((at0 & ~self.constraints_ok(X, du)).sum()),
+            "successor_outside_xi": int((~ins).sum()),
+            "passed": bool(at0.all() and ins.all() and ok.all()),
+        }
+
+    def closed_loop(self, per_level: int = 500, seed: int = 2) -> dict[str, Any]:
+        rng = np.random.default_rng(seed)
+        rows = []
+        fails = 0
+        for z in range(1, self.art.n_levels + 1):
+            ks = self.art.regions_of_level(z)
+            per = max(1, per_level // max(1, ks.size))
+            X = np.vstack([self.sample_region(int(k), per, rng) for k in ks])
+            _, lev = self.apply(X)
+            X = X[lev == z]  # stratified by the law's level
+            bad_drop = viol = late = left = faster = 0
+            alive = np.ones(X.shape[0], dtype=bool)
+            for step in range(z + STAY_STEPS):
+                du, lev = self.apply(X)
+                want = max(z - step, 0)  # z, z-1, ..., 1, then 0 (in X^I) for good
+                wrong = alive & (lev != want)
+                early = wrong & (lev >= 0) & (lev < want)  # faster than the table: a state
+                # whose lower level was dropped (coverage loss), not a failure of the law
+                faster += int(early.sum())
+                alive &= ~early
+                wrong &= ~early
+                bad_drop += int((wrong & (step < z)).sum())
+                left += int((wrong & (step >= z)).sum())
+                alive &= ~wrong
+                v = alive & ~self.constraints_ok(X, np.nan_to_num(du))
+                viol += int(v.sum())
+                alive &= ~v
+                X = self.aug.step(X, np.nan_to_num(du))
+            late = int((alive & ~self.in_xi(X)).sum())
+            failed = bad_drop + viol + late + left
+            fails += failed
+            rows.append(
+                {
+                    "level": z,
+                    "states": int(X.shape[0]),
+                    "level_not_decreasing": bad_drop,
+                    "faster_than_table": faster,
+                    "left_xi": left,
+                    "constraint_violations": viol,
+                    "not_in_xi_at_end": late,
+                }
+            )
+        return {"per_level": rows, "passed": fails == 0}
+
+    def rest_coverage(self, n_r: int = 25, max_step: float = REST_STEP_DEG) -> dict[str, Any]:
+        t = self.aug.params.travel
+        rs = np.linspace(t.theta_min_deg, t.theta_max_deg, n_r)
+        ds = np.arange(REST_GRID_DEG, max_step + 1e-9, REST_GRID_DEG)
+        gaps = []
+        largest = []
+        for r in rs:
+            row = {"r_deg": float(r)}
+            for side, name in ((1.0, "up"), (-1.0, "down")):
+                th0 = r - side * ds  # start angle; the step is r - th0 = side * d
+                inside = (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg)
+                X = self.resting(th0[inside], np.full(inside.sum(), r))
+                _, lev = self.apply(X)
+                miss = ds[inside][lev < 0]
+                if miss.size:
+                    gaps.append({"r_deg": float(r), "direction": name, "step_deg": float(miss[0])})
+                row[name] = float(self._largest(r, side))
+            largest.append(row)
+        return {"r_grid": n_r, "uncovered": gaps, "largest_step": largest, "passed": not gaps}
+
+    def _largest(self, r: float, side: float, limit: float = 30.0) -> float:
+        """Largest d on the 0.05 deg grid with every rest step d' <= d covered (towards r)."""
+        t = self.aug.params.travel
+        ds = np.arange(REST_GRID_DEG, limit + 1e-9, REST_GRID_DEG)
+        th0 = r - side * ds
+        keep = (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg)
+        ds, th0 = ds[keep], th0[keep]
+        if ds.size == 0:
+            return 0.0
+        _, lev = self.apply(self.resting(th0, np.full(ds.size, r)))
+        ok = np.cumprod(lev >= 0).astype(bool)  # covered up to the first gap
+        return float(ds[ok][-1]) if ok.any() else 0.0
+
+    def resting_in_xi(self, n_r: int = 60) -> dict[str, Any]:
+        t = self.aug.params.travel
+        rs = np.linspace(t.theta_min_deg, t.theta_max_deg, n_r)
+        X = self.resting(rs, rs)
+        ins = self.in_xi(X)
+        lh = self.aug.params.spring.theta_LH_deg
+        return {
+            "r_grid": n_r,
+            "outside": [float(r) for r in rs[~ins]],
+            "below_lh_in": int(ins[rs < lh].sum()),
+            "above_lh_in": int(ins[rs > lh].sum()),
+            "passed": bool(ins.all()),
+        }
+
+    def prefilter(self, n_r: int = 12) -> dict[str, Any]:
+        """Steps of PREFILTER_STEPS_DEG up and down from rest on an r grid, DT closed loop."""
+        p = self.aug.params
+        t = p.travel
+        pf = Prefilter.from_params(p)
+        starts, refs = [], []
+        for th in np.linspace(t.theta_min_deg, t.theta_max_deg, n_r):
+            for d in PREFILTER_STEPS_DEG:
+                for s in (1.0, -1.0):
+                    if t.theta_min_deg <= th + s * d <= t.theta_max_deg:
+                        starts.append(th)
+                        refs.append(th + s * d)
+        th0, r = np.array(starts), np.array(refs)
+        X = self.resting(th0, th0)  # at rest at the old reference
+        rf = th0.copy()
+        outside = np.zeros(th0.size, dtype=bool)
+        for _ in range(PREFILTER_SAMPLES):
+            rf = pf.alpha * rf + (1 - pf.alpha) * r if pf.enabled else r
+            X[:, I_R] = rf
+            du, lev = self.apply(X)
+            outside |= lev == OUTSIDE
+            X = self.aug.step(X, np.where(lev >= 0, du, 0.0))
+        X[:, I_R] = r
+        settled = self.in_xi(X)
+        return {
+            "steps": int(th0.size),
+            "left_covered_set": int(outside.sum()),
+            "not_in_xi_after_400_ms": int((~settled).sum()),
+            "worst": [
+                {"from_deg": float(a), "to_deg": float(b)}
+                for a, b in zip(th0[outside][:10], r[outside][:10], strict=True)
+            ],
+            "passed": bool(not outside.any() and settled.all()),
+        }
+
+    def dynamics_used(self) -> dict[str, Any]:
+        used = set(int(i) for i in self.art.arrays["region_dynamics"])
+        names = self.art.meta["dynamics"]
+        unused = [names[i] for i in range(len(names)) if i not in used]
+        return {"dynamics": len(names), "used": len(used), "unused": unused}
+
+    def optimality(self, n: int = 300, seed: int = 3, max_extra: int = 2) -> dict[str, Any]:
+        """MILP minimum steps to X^I for states stratified over levels 1..N, >= 1e-6 inside
+        their region, against the law's level."""
+        rng = np.random.default_rng(seed)
+        N = self.art.n_levels
+        per = max(1, n // max(1, N))
+        target = Target(tuple((P.A, P.b) for P in self.xi))
+        counts = {"equal": 0, "table_higher": 0, "table_lower": 0, "milp_none": 0}
+        mismatches = []
+        for z in range(1, N + 1):
+            ks = self.art.regions_of_level(z)
+            got = 0
+            tries = 0
+            while got < per and tries < 20 * per:
+                tries += 1
+                k = int(rng.choice(ks))
+                x = self.sample_region(k, 1, rng)
+                if not _interior(self.art.region(k), x[0], INTERIOR_DEPTH):
+                    continue
+                _, lev = self.apply(x)
+                if lev[0] != z:
+                    continue
+                got += 1
+                xs = self.to_si(x)[0]
+                res = min_steps(
+                    self.aug.params, self.aug.model, xs[:4], float(xs[4]), target, z + max_extra
+                )
+                if res.steps is None:
+                    counts["milp_none"] += 1
+                    mismatches.append({"level": z, "milp": None, "x": xs.tolist()})
+                elif res.steps == z:
+                    counts["equal"] += 1
+                elif res.steps < z:
+                    counts["table_higher"] += 1
+                    mismatches.append({"level": z, "milp": res.steps, "x": xs.tolist()})
+                else:
+                    counts["table_lower"] += 1
+                    mismatches.append({"level": z, "milp": res.steps, "x": xs.tolist()})
+        total = sum(counts.values())
+        return {
+            "states": total,
+            **counts,
+            "equal_share": counts["equal"] / max(1, total),
+            "mismatches": mismatches,
+            "passed": counts["table_lower"] == 0
+            and counts["milp_none"] == 0
+            and counts["equal"] >= 0.98 * total,
+        }
+
+
+def _interior(H: Polytope, x: Array, depth: float) -> bool:
+    """Whether x lies at least ``depth`` inside proj H: the du interval is wider than
+    2 depth and every row without du holds with slack ``depth``."""
+    lo, hi = H.interval(x[None, :])
+    if not hi[0] - lo[0] > 2 * depth:
+        return False
+    free = np.abs(H.A[:, -1]) < 1e-12
+    return bool(np.all(H.A[free, :-1] @ x <= H.b[free] - depth))
+
+
+def verify(art: ControllerArtifact, quick: bool = False) -> dict[str, Any]:
+    """All checks; ``quick`` uses smaller samples (CI), the default the issue's sizes."""
+    v = Verifier(art)
+    out: dict[str, Any] = {
+        "invariance": v.invariance(2000 if quick else 10000),
+        "closed_loop": v.closed_loop(100 if quick else 500),
+        "resting_in_xi": v.resting_in_xi(),
+        "rest_coverage": v.rest_coverage(),
+        "prefilter": v.prefilter(),
+        "dynamics": v.dynamics_used(),
+        "optimality": v.optimality(30 if quick else 300),
+    }
+    out["passed"] = all(c.get("passed", True) for c in out.values() if isinstance(c, dict))
+    return out
