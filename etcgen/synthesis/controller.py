@@ -33,6 +33,9 @@ from etcgen.synthesis.levels import INTERVAL_TOL, MEMBER_TOL, Levels, levels
 from etcgen.synthesis.progress import Progress
 
 DEFAULT_CACHE = Path("build") / "controllers"
+#: Revision of the synthesis algorithm: part of the cache key, so a cached artifact of an older
+#: algorithm is never reused. Bump it with every change that changes the artifact.
+SYNTHESIS_REVISION = 2
 #: The active-dynamics test of the law accepts a cell row violated by at most this (the DT
 #: model's own cell tolerance, ``PWAModel.locate``).
 CELL_TOL = 1e-9
@@ -188,7 +191,8 @@ def _meta(aug: AugmentedSystem, L: Levels, arrays: dict[str, Any]) -> dict[str, 
 
 
 def cache_path(params: ThrottleParams, cache_dir: str | Path = DEFAULT_CACHE) -> Path:
-    return Path(cache_dir) / f"controller-{params.hash()}.npz"
+    key = params.hash(synthesis=SYNTHESIS_REVISION)
+    return Path(cache_dir) / f"controller-{key}.npz"
 
 
 def cached_synthesis(

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from etcgen.geometry.tolerances import ELIM_ZERO_COEF
 from etcgen.synthesis.artifact import ControllerArtifact
 
 Array = NDArray[np.float64]
@@ -33,7 +34,7 @@ IntArray = NDArray[np.intp]
 OUTSIDE = -1
 BAD_INPUT = -2
 #: Points tested per block when checking the cells (memory ~ block x cell rows).
-CELL_BLOCK = 2048
+CELL_BLOCK = 256
 
 
 @dataclass(frozen=True)
@@ -62,29 +63,41 @@ class ReferenceLaw:
         self.zero_bonus = float(rules["zero_bonus"])
         self.levels = a["region_level"].astype(np.intp)
         self.dyn = a["region_dynamics"].astype(np.intp)
-        self._rows = [(art.region(k).A, art.region(k).b) for k in range(art.n_regions)]
+        self.n_z = int(self.levels.max(initial=-1)) + 1
+        self._by_level = [self._stack(np.flatnonzero(self.levels == z)) for z in range(self.n_z)]
         self._xi = [(P.A, P.b) for P in art.xi_pieces()]
         self._cell_A, self._cell_b = a["cell_A"], a["cell_b"]
         self._cell_ptr = a["cell_ptr"].astype(np.intp)
 
     # ---- pieces -----------------------------------------------------------------------------
-    def intervals(self, k: int, X: Array) -> tuple[Array, Array]:
-        """[lo, hi] of du in region k for internal states X (lo > hi: empty)."""
-        A, b = self._rows[k]
+    def _stack(self, ks: IntArray) -> tuple[IntArray, Array, Array, Array, IntArray]:
+        """Rows of regions ``ks`` stacked, split by the sign of their du coefficient:
+        (ks, G (rows, 5), c = b / |a| or b, kind (+1 upper, -1 lower, 0 state row), starts)."""
+        a = self.art.arrays
+        ptr = a["region_ptr"]
+        parts = [np.arange(ptr[k], ptr[k + 1]) for k in ks]
+        idx = np.concatenate(parts).astype(np.intp) if parts else np.zeros(0, dtype=np.intp)
+        A, b = a["region_A"][idx], a["region_b"][idx]
         au = A[:, -1]
-        R = b[None, :] - X @ A[:, :-1].T
-        lo = np.full(X.shape[0], -np.inf)
-        hi = np.full(X.shape[0], np.inf)
-        pos, neg = au > 0, au < 0
-        if pos.any():
-            hi = np.min(R[:, pos] / au[pos], axis=1)
-        if neg.any():
-            lo = np.max(R[:, neg] / au[neg], axis=1)
-        zero = ~(pos | neg)
-        if zero.any():
-            bad = np.any(R[:, zero] < 0.0, axis=1)
-            lo, hi = np.where(bad, np.inf, lo), np.where(bad, -np.inf, hi)
-        return lo, hi
+        kind = np.where(np.abs(au) > ELIM_ZERO_COEF, np.sign(au), 0.0)
+        div = np.where(kind != 0, np.abs(au), 1.0)
+        starts = np.r_[0, np.cumsum(ptr[ks + 1] - ptr[ks])[:-1]].astype(np.intp)
+        return ks, A[:, :-1] / div[:, None], b / div, kind, starts
+
+    def intervals_level(self, z: int, X: Array) -> tuple[IntArray, Array, Array]:
+        """(regions of level z, lo, hi) with lo/hi of shape (states, regions); lo > hi: empty.
+
+        Row a du + g x <= b gives du <= (b - g x)/a for a > 0 and du >= (b - g x)/a for a < 0;
+        a row without du must hold (else the interval is empty)."""
+        ks, G, c, kind, starts = self._by_level[z]
+        if ks.size == 0:
+            return ks, np.zeros((X.shape[0], 0)), np.zeros((X.shape[0], 0))
+        R = c[None, :] - X @ G.T  # (states, rows): (b - g x)/|a|
+        hi = np.minimum.reduceat(np.where(kind > 0, R, np.inf), starts, axis=1)
+        lo = np.maximum.reduceat(np.where(kind < 0, -R, -np.inf), starts, axis=1)
+        viol = np.logical_or.reduceat((kind == 0) & (R < 0.0), starts, axis=1)
+        lo[viol], hi[viol] = np.inf, -np.inf
+        return ks, lo, hi
 
     def in_xi(self, X: Array) -> NDArray[np.bool_]:
         """Membership of internal states in X^I (tolerance ``xi_member_tol``)."""
@@ -120,7 +133,7 @@ class ReferenceLaw:
         X = np.where(good[:, None], Xs, 0.0) * self.scale
         todo = np.flatnonzero(good & self.in_xi(X))
         self._level(X, 0, todo, du, level, region)
-        for z in range(1, int(self.levels.max(initial=0)) + 1):
+        for z in range(1, self.n_z):
             todo = np.flatnonzero(good & (level == OUTSIDE))
             if todo.size == 0:
                 break
@@ -133,23 +146,20 @@ class ReferenceLaw:
         """Best consistent interval of level z for the states ``todo`` (in place)."""
         if todo.size == 0:
             return
-        ks = np.flatnonzero(self.levels == z)
         Y = X[todo]
-        score = np.full((todo.size, ks.size), -np.inf)
-        mid = np.zeros((todo.size, ks.size))
-        for c, k in enumerate(ks):
-            lo, hi = self.intervals(int(k), Y)
-            ok = lo <= hi + self.interval_tol
-            lo = np.where(ok, lo, 0.0)
-            hi = np.where(ok, np.maximum(hi, lo), 0.0)
-            w = np.where(ok, hi - lo, -np.inf)
-            m = 0.5 * (lo + hi)
-            if z == 0:
-                q = self.zero_frac * (hi - lo)
-                zero = ok & (lo + q <= 0.0) & (0.0 <= hi - q)
-                w = w + np.where(zero, self.zero_bonus, 0.0)
-                m = np.where(zero, 0.0, m)
-            score[:, c], mid[:, c] = w, np.where(ok, m, 0.0)
+        ks, lo, hi = self.intervals_level(z, Y)
+        if ks.size == 0:
+            return
+        ok = lo <= hi + self.interval_tol
+        lo = np.where(ok, lo, 0.0)
+        hi = np.where(ok, np.maximum(hi, lo), 0.0)
+        score = np.where(ok, hi - lo, -np.inf)
+        mid = 0.5 * (lo + hi)
+        if z == 0:
+            q = self.zero_frac * (hi - lo)
+            zero = ok & (lo + q <= 0.0) & (0.0 <= hi - q)
+            score = score + np.where(zero, self.zero_bonus, 0.0)
+            mid = np.where(zero, 0.0, mid)
         rows = np.arange(todo.size)
         pending = rows.copy()
         while pending.size:

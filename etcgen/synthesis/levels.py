@@ -56,9 +56,18 @@ BOX_TOL = 1e-9
 MEMBER_TOL = 1e-7
 #: Resting states added to the ranking pool per level, their largest |r - theta| (deg) and the
 #: weight of each in the greedy ranking (steps from rest are what the controller is judged by).
-REST_SAMPLES = 4000
+REST_SAMPLES = 3000
 REST_OFFSET_DEG = 5.0
 REST_WEIGHT = 8.0
+REST_NEAR_SHARE = 0.3
+REST_NEAR_DEG = 3.0
+#: Maneuver states added to the ranking pool per level (see ``sample_maneuvers``): states of
+#: current-limited accelerate-brake moves from rest, with r where the plate stops.
+MANEUVER_SAMPLES = 3000
+#: Longest acceleration phase of a sampled maneuver (samples) and the current used (share of
+#: the design limit, so that the sampled states are feasible with some room).
+MANEUVER_MAX_ACCEL = 5
+MANEUVER_CURRENT_SHARE = 0.97
 
 
 @dataclass
@@ -285,12 +294,17 @@ def _hits(
 def sample_rest(
     aug: AugmentedSystem, n: int, max_offset_deg: float, rng: np.random.Generator
 ) -> Array:
-    """n resting equilibria (internal xbar): omega = 0, |m_app| < M_C held by u_prev, theta
-    uniform in the travel and r - theta uniform in +-max_offset_deg (r clipped to the travel)."""
+    """n resting equilibria (internal xbar): omega = 0, |m_app| < M_C held by u_prev, and
+    r - theta uniform in +-max_offset_deg (r clipped to the travel). theta is uniform in the
+    travel for most states; a share REST_NEAR_SHARE lies within REST_NEAR_DEG of the LH band
+    or of a stop, where the spring or the stop changes the dynamics within a small angle."""
     p = aug.params
     g = p.motor.K_t_Nm_per_A * p.motor.K_ch / p.motor.R_a_ohm  # N m per volt (eq. 8)
     lo, hi = p.travel.theta_min_deg, p.travel.theta_max_deg
     t = rng.uniform(lo, hi, n)
+    near = rng.random(n) < REST_NEAR_SHARE
+    centre = rng.choice([p.spring.theta_LH_deg, lo, hi], n)
+    t[near] = np.clip(centre[near] + rng.uniform(-1, 1, near.sum()) * REST_NEAR_DEG, lo, hi)
     load = np.array([p.spring_torque(x) for x in t]) + p.load.m_L_Nm
     m_app = rng.uniform(-1.0, 1.0, n) * p.friction.M_C_Nm
     r = np.clip(t + rng.uniform(-max_offset_deg, max_offset_deg, n), lo, hi)
@@ -298,14 +312,64 @@ def sample_rest(
     return X[aug.P.contains_points(X)]
 
 
+def sample_maneuvers(aug: AugmentedSystem, n: int, rng: np.random.Generator) -> Array:
+    """States (internal xbar) along time-optimal-like moves from rest: from a resting state the
+    voltage drives the current to +-i (eq. 8, u = (R_a i + K_v omega) / K_ch within the voltage
+    and du limits) for k1 samples, then to -+i until the plate stops; r is the angle where it
+    stops. These are the states a step from rest passes through (ranking only)."""
+    p, m = aug.params, aug.params.motor
+    i_max = MANEUVER_CURRENT_SHARE * p.design.i_a_max_A
+    lo, hi = p.travel.theta_min_deg, p.travel.theta_max_deg
+    n_traj = max(1, n // 4)
+    th0 = rng.uniform(lo, hi, n_traj)
+    X = np.array([aug.resting_state(t) for t in th0])
+    x = aug.to_si(X)[:, : NXB - 1]
+    s = rng.choice([-1.0, 1.0], n_traj)
+    k1 = rng.integers(1, MANEUVER_MAX_ACCEL + 1, n_traj)
+    states = []
+    moving = np.ones(n_traj, dtype=bool)
+    r = x[:, 1].copy()
+    k_stop = np.zeros(n_traj, dtype=np.intp)
+    for k in range(4 * MANEUVER_MAX_ACCEL):
+        i_cmd = np.where(k < k1, s, -s) * i_max
+        u = (m.R_a_ohm * i_cmd + m.K_v_V_s_per_rad * x[:, 0]) / m.K_ch
+        u = np.clip(u, x[:, 3] - p.limits.du_max_V, x[:, 3] + p.limits.du_max_V)
+        u = np.clip(u, -p.limits.u_max_V, p.limits.u_max_V)
+        states.append((x.copy(), moving.copy()))
+        x, _ = aug.model.step_batch(x, u)
+        x[:, 1] = np.clip(x[:, 1], lo, hi)
+        stop = moving & (k >= k1) & (s * x[:, 0] <= 0.0)  # stopped after braking
+        r[stop], k_stop[stop] = x[stop, 1], k + 1
+        moving &= ~stop
+        if not moving.any():
+            break
+    keep = ~moving  # maneuvers that stopped within the horizon
+    near = [keep & (k_stop - k <= p.design.levels) for k in range(len(states))]
+    rows = [
+        np.column_stack([xs[mv & nk], r[mv & nk]])
+        for (xs, mv), nk in zip(states, near, strict=True)
+    ]
+    out = aug.to_internal(np.vstack(rows))
+    out = out[aug.P.contains_points(out)]
+    if out.shape[0] > n:
+        out = out[np.sort(rng.choice(out.shape[0], n, replace=False))]
+    return out
+
+
 def _pool(
     aug: AugmentedSystem, cands: list[Candidate], lower: PolytopeUnion, rng: np.random.Generator
 ) -> tuple[Array, Array]:
     """Ranking pool (states, weights): candidate samples and resting states, outside lower."""
     S = np.vstack([c.samples for c in cands]) if cands else np.zeros((0, NXB))
-    if S.shape[0] > POOL_MAX - REST_SAMPLES:
-        S = S[np.sort(rng.choice(S.shape[0], POOL_MAX - REST_SAMPLES, replace=False))]
-    rest = sample_rest(aug, REST_SAMPLES, REST_OFFSET_DEG, rng)
+    n_free = POOL_MAX - REST_SAMPLES - MANEUVER_SAMPLES
+    if S.shape[0] > n_free:
+        S = S[np.sort(rng.choice(S.shape[0], n_free, replace=False))]
+    rest = np.vstack(
+        [
+            sample_rest(aug, REST_SAMPLES, REST_OFFSET_DEG, rng),
+            sample_maneuvers(aug, MANEUVER_SAMPLES, rng),
+        ]
+    )
     weight = np.r_[np.ones(S.shape[0]), np.full(rest.shape[0], REST_WEIGHT)]
     pool = np.vstack([S, rest])
     if len(lower) and pool.shape[0]:

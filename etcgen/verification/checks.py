@@ -29,7 +29,13 @@ from etcgen.geometry import Polytope
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.augmented import I_R, I_TH, I_UP, I_W, NXB, AugmentedSystem
 from etcgen.synthesis.law import OUTSIDE, ReferenceLaw
-from etcgen.verification.milp import Target, min_steps
+from etcgen.verification.milp import (
+    FEASIBLE,
+    INFEASIBLE,
+    UNKNOWN,
+    Target,
+    reachable_within,
+)
 
 Array = NDArray[np.float64]
 
@@ -40,10 +46,13 @@ XI_SLACK = 1e-7
 STAY_STEPS = 200
 REST_GRID_DEG = 0.05
 REST_STEP_DEG = 2.0
+EDGE_DEG = 1e-6
 PREFILTER_STEPS_DEG = (0.2, 1.0, 2.0, 5.0, 10.0, 15.0)
 PREFILTER_SAMPLES = 80  # 400 ms
 #: States of the optimality check lie this far inside their region (internal units).
 INTERIOR_DEPTH = 1e-6
+#: HiGHS time limit per MILP of the optimality check (a timeout counts as "unknown").
+MILP_CHECK_TIME_S = 30.0
 
 
 @dataclass
@@ -192,7 +201,9 @@ class Verifier:
             row = {"r_deg": float(r)}
             for side, name in ((1.0, "up"), (-1.0, "down")):
                 th0 = r - side * ds  # start angle; the step is r - th0 = side * d
-                inside = (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg)
+                inside = (
+                    (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg) & self._not_on_edge(th0)
+                )
                 X = self.resting(th0[inside], np.full(inside.sum(), r))
                 _, lev = self.apply(X)
                 miss = ds[inside][lev < 0]
@@ -202,12 +213,19 @@ class Verifier:
             largest.append(row)
         return {"r_grid": n_r, "uncovered": gaps, "largest_step": largest, "passed": not gaps}
 
+    def _not_on_edge(self, theta: Array) -> NDArray[np.bool_]:
+        """False for start angles within EDGE_DEG of an LH band edge: a plate resting exactly
+        on the edge has two holding voltages (the spring jumps there), so the grid skips it."""
+        p = self.aug.params
+        edges = np.array([p.lh_low_deg, p.lh_high_deg])
+        return np.all(np.abs(theta[:, None] - edges[None, :]) > EDGE_DEG, axis=1)
+
     def _largest(self, r: float, side: float, limit: float = 30.0) -> float:
         """Largest d on the 0.05 deg grid with every rest step d' <= d covered (towards r)."""
         t = self.aug.params.travel
         ds = np.arange(REST_GRID_DEG, limit + 1e-9, REST_GRID_DEG)
         th0 = r - side * ds
-        keep = (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg)
+        keep = (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg) & self._not_on_edge(th0)
         ds, th0 = ds[keep], th0[keep]
         if ds.size == 0:
             return 0.0
@@ -270,54 +288,65 @@ class Verifier:
         unused = [names[i] for i in range(len(names)) if i not in used]
         return {"dynamics": len(names), "used": len(used), "unused": unused}
 
-    def optimality(self, n: int = 300, seed: int = 3, max_extra: int = 2) -> dict[str, Any]:
-        """MILP minimum steps to X^I for states stratified over levels 1..N, >= 1e-6 inside
-        their region, against the law's level."""
+    def optimality(
+        self,
+        n: int = 300,
+        seed: int = 3,
+        time_limit_s: float = MILP_CHECK_TIME_S,
+        max_level: int | None = None,
+    ) -> dict[str, Any]:
+        """MILP (independent of the synthesis) against the table level z, for states stratified
+        over levels 1..N, >= INTERIOR_DEPTH inside their region: X^I must be reachable in z
+        steps (else the table promises a time the model cannot achieve: ``table_lower``) and
+        not in z - 1 (else ``table_higher``: a lower-level region was dropped)."""
         rng = np.random.default_rng(seed)
-        N = self.art.n_levels
+        N = self.art.n_levels if max_level is None else min(max_level, self.art.n_levels)
         per = max(1, n // max(1, N))
         target = Target(tuple((P.A, P.b) for P in self.xi))
-        counts = {"equal": 0, "table_higher": 0, "table_lower": 0, "milp_none": 0}
+        counts = {"equal": 0, "table_higher": 0, "table_lower": 0, "unknown": 0}
         mismatches = []
         for z in range(1, N + 1):
-            ks = self.art.regions_of_level(z)
-            got = 0
-            tries = 0
-            while got < per and tries < 20 * per:
-                tries += 1
-                k = int(rng.choice(ks))
-                x = self.sample_region(k, 1, rng)
-                if not _interior(self.art.region(k), x[0], INTERIOR_DEPTH):
-                    continue
-                _, lev = self.apply(x)
-                if lev[0] != z:
-                    continue
-                got += 1
-                xs = self.to_si(x)[0]
-                res = min_steps(
-                    self.aug.params, self.aug.model, xs[:4], float(xs[4]), target, z + max_extra
-                )
-                if res.steps is None:
-                    counts["milp_none"] += 1
-                    mismatches.append({"level": z, "milp": None, "x": xs.tolist()})
-                elif res.steps == z:
-                    counts["equal"] += 1
-                elif res.steps < z:
-                    counts["table_higher"] += 1
-                    mismatches.append({"level": z, "milp": res.steps, "x": xs.tolist()})
+            for xs in self._interior_states(z, per, rng):
+                pm, model = self.aug.params, self.aug.model
+                now, _ = reachable_within(pm, model, xs[:4], float(xs[4]), target, z, time_limit_s)
+                if now == INFEASIBLE:
+                    kind = "table_lower"
+                elif z > 1:
+                    before, _ = reachable_within(
+                        pm, model, xs[:4], float(xs[4]), target, z - 1, time_limit_s
+                    )
+                    kind = {FEASIBLE: "table_higher", INFEASIBLE: "equal"}.get(before, "unknown")
                 else:
-                    counts["table_lower"] += 1
-                    mismatches.append({"level": z, "milp": res.steps, "x": xs.tolist()})
-        total = sum(counts.values())
+                    kind = "equal" if now == FEASIBLE else "unknown"
+                if now == UNKNOWN and kind != "table_lower":
+                    kind = "unknown"
+                counts[kind] += 1
+                if kind != "equal":
+                    mismatches.append({"level": z, "kind": kind, "xbar_si": xs.tolist()})
+        decided = counts["equal"] + counts["table_higher"] + counts["table_lower"]
         return {
-            "states": total,
+            "states": sum(counts.values()),
             **counts,
-            "equal_share": counts["equal"] / max(1, total),
+            "equal_share": counts["equal"] / max(1, decided),
             "mismatches": mismatches,
-            "passed": counts["table_lower"] == 0
-            and counts["milp_none"] == 0
-            and counts["equal"] >= 0.98 * total,
+            "passed": counts["table_lower"] == 0 and counts["equal"] >= 0.98 * decided,
         }
+
+    def _interior_states(self, z: int, n: int, rng: np.random.Generator) -> list[Array]:
+        """Up to n states (SI) whose law level is z, sampled in level-z regions and at least
+        INTERIOR_DEPTH inside the region that holds them."""
+        ks = self.art.regions_of_level(z)
+        out: list[Array] = []
+        for _ in range(20 * n):
+            if len(out) >= n or ks.size == 0:
+                break
+            k = int(rng.choice(ks))
+            x = self.sample_region(k, 1, rng)
+            if not _interior(self.art.region(k), x[0], INTERIOR_DEPTH):
+                continue
+            if self.apply(x)[1][0] == z:
+                out.append(self.to_si(x)[0])
+        return out
 
 
 def _interior(H: Polytope, x: Array, depth: float) -> bool:

@@ -80,6 +80,25 @@ def _meets(model: PWAModel, i: int, lo: Array, hi: Array, u_lo: float, u_hi: flo
     return bool(np.all(row_min <= d.h + 1e-9))
 
 
+FEASIBLE, INFEASIBLE, UNKNOWN = "feasible", "infeasible", "unknown"
+
+
+def reachable_within(
+    p: ThrottleParams,
+    model: PWAModel,
+    x0_si: Array,
+    r_deg: float,
+    target: Target,
+    steps: int,
+    time_limit_s: float = MILP_TIME_LIMIT_S,
+) -> tuple[str, Array]:
+    """Whether some admissible input sequence brings xbar0 = [x0, r] into the target in exactly
+    ``steps`` steps: (FEASIBLE, du sequence), (INFEASIBLE, []) or (UNKNOWN, []) when HiGHS hit
+    its time limit."""
+    x0 = model.to_internal(np.asarray(x0_si, dtype=float))
+    return _solve(p, model, x0, r_deg, target, steps, time_limit_s)
+
+
 def min_steps(
     p: ThrottleParams,
     model: PWAModel,
@@ -87,18 +106,28 @@ def min_steps(
     r_deg: float,
     target: Target,
     max_steps: int,
+    time_limit_s: float = MILP_TIME_LIMIT_S,
 ) -> MinTimeResult:
-    """Fewest steps N <= max_steps to bring xbar0 = [x0, r] into the target, or None."""
+    """Fewest steps N <= max_steps to bring xbar0 = [x0, r] into the target, or None.
+    A horizon whose MILP times out ends the search with status "unknown at N"."""
     for n in range(1, max_steps + 1):
-        res = _solve(p, model, model.to_internal(np.asarray(x0_si, dtype=float)), r_deg, target, n)
-        if res is not None:
-            return MinTimeResult(n, res, "optimal")
+        status, du = reachable_within(p, model, x0_si, r_deg, target, n, time_limit_s)
+        if status == FEASIBLE:
+            return MinTimeResult(n, du, "optimal")
+        if status == UNKNOWN:
+            return MinTimeResult(None, np.array([]), f"unknown at {n} steps (time limit)")
     return MinTimeResult(None, np.array([]), f"infeasible up to {max_steps} steps")
 
 
 def _solve(
-    p: ThrottleParams, model: PWAModel, x0: Array, r: float, target: Target, N: int
-) -> Array | None:
+    p: ThrottleParams,
+    model: PWAModel,
+    x0: Array,
+    r: float,
+    target: Target,
+    N: int,
+    time_limit_s: float,
+) -> tuple[str, Array]:
     lim, m = p.limits, p.motor
     box_lo, box_hi = _state_box(model, p)
     # reachable boxes and candidate dynamics per step
@@ -109,12 +138,12 @@ def _solve(
         u_hi = min(lim.u_max_V, hi[3] + lim.du_max_V)
         cand = [d.index for d in model.dynamics if _meets(model, d.index, lo, hi, u_lo, u_hi)]
         if not cand:
-            return None
+            return INFEASIBLE, np.array([])
         cands.append(cand)
         nlo, nhi = _propagate(model, cand, lo, hi, u_lo, u_hi)
         nlo, nhi = np.maximum(nlo, box_lo), np.minimum(nhi, box_hi)
         if np.any(nlo > nhi):
-            return None
+            return INFEASIBLE, np.array([])
         los.append(nlo)
         his.append(nhi)
     # variable layout: per step k: x_k (NX), du_k, delta_{k,i}, z_{k,i} (NX each); then x_N, eta_j
@@ -218,8 +247,10 @@ def _solve(
         constraints=LinearConstraint(C.tocsr(), lo_v, hi_v),
         integrality=integrality,
         bounds=Bounds(lb, ub),
-        options={"time_limit": MILP_TIME_LIMIT_S},
+        options={"time_limit": time_limit_s},
     )
-    if res.status != 0 or res.x is None:
-        return None
-    return np.array([res.x[idx[("du", k)]] for k in range(N)])
+    if res.status == 0 and res.x is not None:
+        return FEASIBLE, np.array([res.x[idx[("du", k)]] for k in range(N)])
+    if res.status == 2:  # HiGHS proved infeasibility
+        return INFEASIBLE, np.array([])
+    return UNKNOWN, np.array([])  # time limit (1) or another non-final status

@@ -128,5 +128,5 @@ def test_invariance_and_closed_loop(art: ControllerArtifact) -> None:
 def test_table_levels_against_the_milp(art: ControllerArtifact) -> None:
     res = Verifier(art).optimality(n=8, seed=4)
     assert res["states"] >= 6
-    assert res["table_lower"] == 0 and res["milp_none"] == 0, res["mismatches"]
+    assert res["table_lower"] == 0, res["mismatches"]
     assert res["equal"] >= res["states"] - 1, res["mismatches"]

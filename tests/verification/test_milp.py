@@ -7,7 +7,7 @@ import pytest
 
 from etcgen.config import load_params
 from etcgen.model.pwa import PWAModel
-from etcgen.verification.milp import Target, _solve, min_steps
+from etcgen.verification.milp import INFEASIBLE, Target, min_steps, reachable_within
 from sil.validation import hold_voltage
 
 P = load_params()
@@ -48,7 +48,8 @@ def test_min_time_plan_is_real_and_minimal(theta0: float, step: float) -> None:
     assert in_t0(x, theta0 + step)
     # one step fewer is infeasible
     if res.steps > 1:
-        assert _solve(P, MODEL, MODEL.to_internal(x0), theta0 + step, T0, res.steps - 1) is None
+        status, _ = reachable_within(P, MODEL, x0, theta0 + step, T0, res.steps - 1)
+        assert status == INFEASIBLE
     # physical lower bound (throttle-parameters.md): a rest-to-rest move of 0.5 deg or more takes
     # longer than one 5 ms sample (bang-bang at the current limit: 1 deg ~ 10 ms)
     assert res.steps >= 2

@@ -1,0 +1,24 @@
+"""Session fixtures shared across the suite: the DEFAULT controller, synthesised once per run.
+
+CI runs the full default synthesis once (cached under build/controllers, keyed by the parameter
+hash and the synthesis revision, so a re-run of the suite on the same checkout reuses it)."""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+
+import pytest
+
+from etcgen.config import load_params
+from etcgen.synthesis.artifact import ControllerArtifact
+from etcgen.synthesis.controller import cached_synthesis
+
+#: Worker processes for the default synthesis (CI has 2 cores).
+SYNTH_JOBS = 2
+
+
+@pytest.fixture(scope="session")
+def default_artifact() -> ControllerArtifact:
+    with ProcessPoolExecutor(SYNTH_JOBS) as ex:
+        art, _, _ = cached_synthesis(load_params(), executor=ex)
+    return art

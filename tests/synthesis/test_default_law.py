@@ -1,0 +1,79 @@
+"""The DEFAULT controller (full synthesis, shared per run): the checks of `etcgen verify` at the
+sizes CI affords. The full sizes (300 MILP states) are `etcgen verify`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from etcgen.config import load_params
+from etcgen.synthesis.artifact import ControllerArtifact
+from etcgen.verification.checks import Verifier
+
+#: Resting steps are checked on this r grid; steps that end within STOP_ZONE_DEG of a stop are
+#: reported by `etcgen verify` but not required here (see the issue note: the plate must land
+#: on the inelastic stop inside the tracking origin).
+R_GRID = 25
+STOP_ZONE_DEG = 0.2
+
+
+@pytest.fixture(scope="module")
+def v(default_artifact: ControllerArtifact) -> Verifier:
+    return Verifier(default_artifact)
+
+
+def test_default_law_is_the_configured_one(default_artifact: ControllerArtifact) -> None:
+    p = load_params()
+    m = default_artifact.meta
+    assert m["param_hash"] == p.hash()
+    assert m["levels_reached"] == p.design.levels  # not a shrunken problem
+    per = m["regions_per_level"]
+    assert all(0 < n <= p.design.level_cap for n in per[1:])
+    assert m["regions"] <= 8000  # the issue's 512 kB plain int16 estimate
+
+
+def test_invariance_exact_on_10000_states(v: Verifier) -> None:
+    res = v.invariance(10000)
+    assert res["states"] >= 9000
+    assert res["passed"], res
+
+
+def test_closed_loop_reaches_xi_in_table_steps(v: Verifier) -> None:
+    res = v.closed_loop(60)
+    assert res["passed"], res["per_level"]
+
+
+def test_resting_equilibria_across_the_range_are_in_xi(v: Verifier) -> None:
+    res = v.resting_in_xi(60)
+    assert res["passed"], res["outside"]
+    assert res["below_lh_in"] > 0 and res["above_lh_in"] > 0
+
+
+def test_steps_up_to_2_deg_from_rest_are_covered(v: Verifier) -> None:
+    t = v.aug.params.travel
+    res = v.rest_coverage(R_GRID)
+    inner = [
+        g
+        for g in res["uncovered"]
+        if t.theta_min_deg + STOP_ZONE_DEG <= g["r_deg"] <= t.theta_max_deg - STOP_ZONE_DEG
+    ]
+    assert not inner, inner
+    mid = [row for row in res["largest_step"] if 25.0 <= row["r_deg"] <= 95.0]
+    assert min(min(row["up"], row["down"]) for row in mid) >= 2.0
+
+
+def test_law_is_quiet_at_rest_over_the_range(v: Verifier) -> None:
+    t = v.aug.params.travel
+    rs = np.linspace(t.theta_min_deg, t.theta_max_deg, 40)
+    du, lev = v.apply(v.resting(rs, rs))
+    assert np.all(lev == 0)
+    # du = 0 keeps the rest; pinned at a stop the interval is one-sided and du is a small push
+    inner = (rs > t.theta_min_deg + STOP_ZONE_DEG) & (rs < t.theta_max_deg - STOP_ZONE_DEG)
+    assert np.all(du[inner] == 0.0)
+    assert np.all(np.abs(du) < 0.05)
+
+
+def test_table_levels_against_the_milp(v: Verifier) -> None:
+    res = v.optimality(n=4, seed=7, time_limit_s=20.0, max_level=2)
+    assert res["states"] >= 3
+    assert res["table_lower"] == 0, res["mismatches"]
