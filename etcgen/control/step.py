@@ -1,0 +1,113 @@
+"""The full 5 ms control step in Python: the reference the generated ``etc_step`` must equal.
+
+One sample, in this order (the C API contract of the estimation issue):
+
+1. bad input: theta_meas or ref non-finite or outside ``[sensor.min_deg, sensor.max_deg]`` ->
+   ``BAD_INPUT``. The measurement update is skipped (the estimate keeps its prediction), the
+   prefilter keeps its state, and the safe voltage is the law's previous voltage (plus the
+   load offset), which holds the plate near where it is; the UKF still predicts with it.
+2. prefilter r_f with ref (clamped to the travel, paper Sec. V);
+3. UKF measurement update with theta_meas (gating inside the filter);
+4. the estimate is clamped to the law's input box (``meta["input_box_si"]``) so that a
+   momentarily wild estimate is never a bad input to the law;
+5. law on xbar = [omega^, theta^, m_f^, u_prev, r_f] with u_prev the law's own previous voltage;
+6. fallback (:func:`etcgen.control.fallback.fallback_voltage`) when the law answers OUTSIDE;
+7. load offset R_a m_L / (K_t K_ch) when the m_L state is on;
+8. saturation of the total to +-u_max and to the du limit around the previous total;
+9. UKF prediction with the applied voltage.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from etcgen.config import ThrottleParams
+from etcgen.control.fallback import fallback_voltage
+from etcgen.control.prefilter import Prefilter
+from etcgen.estimation.ukf import ThrottleUKF
+
+Array = NDArray[np.float64]
+#: A law maps xbar (SI + degrees) to (du_volt, status): status >= 0 the level used, else
+#: OUTSIDE / BAD_INPUT (the codes of the C API).
+Law = Callable[[Array], tuple[float, int]]
+OUTSIDE = -1
+BAD_INPUT = -2
+
+
+@dataclass(frozen=True)
+class StepResult:
+    u_volt: float  # applied voltage
+    status: int  # level used, OUTSIDE (fallback applied) or BAD_INPUT
+    xbar: Array  # the law's input (after the clamp); unchanged on BAD_INPUT
+    accepted: bool  # the UKF accepted the measurement
+
+
+class ControlStep:
+    """Prefilter + UKF + law + fallback + saturation, one call per sample."""
+
+    def __init__(
+        self,
+        params: ThrottleParams,
+        law: Law,
+        input_lo: Array,
+        input_hi: Array,
+        ukf: ThrottleUKF | None = None,
+    ) -> None:
+        self.p = params
+        self.law = law
+        self.lo, self.hi = np.asarray(input_lo, float), np.asarray(input_hi, float)
+        self.ukf = ThrottleUKF(params) if ukf is None else ukf
+        self.prefilter = Prefilter.from_params(params)
+        self.u_law = 0.0  # the law's own previous voltage (u_prev of xbar)
+        self.u_total = 0.0  # the previous applied voltage
+        self.xbar = np.zeros(5)
+
+    def init(self, theta_meas_deg: float) -> None:
+        """r_f = theta_meas, u_prev = 0, the filter at rest with P0."""
+        self.ukf.init(theta_meas_deg, 0.0)
+        self.prefilter.reset(theta_meas_deg)
+        self.u_law = self.u_total = 0.0
+
+    def _valid(self, x: float) -> bool:
+        s = self.p.sensor
+        return math.isfinite(x) and s.min_deg <= x <= s.max_deg
+
+    def _offset(self) -> float:
+        if self.ukf.n < 4:
+            return 0.0
+        return float(self.ukf.x_si[3]) * self.ukf.volt_per_Nm  # eqs. (3), (8)
+
+    def _saturate(self, u: float) -> float:
+        lim = self.p.limits
+        u = min(max(u, self.u_total - lim.du_max_V), self.u_total + lim.du_max_V)
+        return min(max(u, -lim.u_max_V), lim.u_max_V)
+
+    def step(self, theta_meas_deg: float, ref_deg: float) -> StepResult:
+        if not (self._valid(theta_meas_deg) and self._valid(ref_deg)):
+            u = self._apply(self.u_law + self._offset())
+            return StepResult(u, BAD_INPUT, self.xbar.copy(), False)
+        r_f = self.prefilter.step(ref_deg)
+        accepted = self.ukf.update(theta_meas_deg).accepted
+        x = np.clip(self.ukf.x_si[:3], self.lo[:3], self.hi[:3])
+        self.xbar = np.array([x[0], x[1], x[2], self.u_law, r_f])
+        du, status = self.law(self.xbar)
+        if status >= 0:
+            u_law = self.u_law + du
+        else:
+            status = OUTSIDE
+            u_law = fallback_voltage(self.p, x[0], x[1], r_f, self.u_law)
+        # the law's voltage stays within the limits by construction; the fallback's too
+        self.u_law = min(max(u_law, -self.p.limits.u_max_V), self.p.limits.u_max_V)
+        u = self._apply(self.u_law + self._offset())
+        return StepResult(u, status, self.xbar.copy(), accepted)
+
+    def _apply(self, u: float) -> float:
+        u = self._saturate(u)
+        self.u_total = u
+        self.ukf.predict(u)
+        return u

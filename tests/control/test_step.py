@@ -1,0 +1,72 @@
+"""The Python control step (reference of etc_step): order of operations, bad input, limits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from etcgen.config import load_params
+from etcgen.control.step import BAD_INPUT, OUTSIDE, ControlStep
+from etcgen.synthesis.artifact import ControllerArtifact
+from etcgen.synthesis.law import ReferenceLaw
+
+P = load_params()
+
+
+@pytest.fixture(scope="module")
+def step(default_artifact: ControllerArtifact) -> ControlStep:
+    law = ReferenceLaw(default_artifact)
+
+    def law_fn(x: np.ndarray) -> tuple[float, int]:
+        r = law(x[None, :])
+        return float(r.du[0]), int(r.level[0])
+
+    box = default_artifact.meta["input_box_si"]
+    return ControlStep(P, law_fn, np.array(box["lo"]), np.array(box["hi"]))
+
+
+def check_limits(u: float, u_before: float) -> None:
+    assert math.isfinite(u)
+    assert abs(u) <= P.limits.u_max_V + 1e-12
+    assert abs(u - u_before) <= P.limits.du_max_V + 1e-12
+
+
+def test_rest_is_quiet(step: ControlStep) -> None:
+    step.init(30.03)
+    us = [step.step(30.03, 30.03).u_volt for _ in range(40)]
+    assert np.ptp(us[10:]) < 1e-3  # steady state: the voltage does not ring
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [math.nan, math.inf, -math.inf, -90.0, 400.0],
+    ids=["nan", "inf", "-inf", "-90", "400"],
+)
+def test_bad_measurement_or_reference(step: ControlStep, bad: float) -> None:
+    step.init(40.0)
+    for _ in range(20):
+        step.step(40.0, 40.0)
+    before_x = step.ukf.x_si.copy()
+    u0 = step.u_total
+    res = step.step(bad, 40.0)
+    assert res.status == BAD_INPUT and not res.accepted
+    check_limits(res.u_volt, u0)
+    assert np.all(np.isfinite(step.ukf.x_si)) and abs(step.ukf.x_si[1] - before_x[1]) < 0.05
+    res = step.step(40.0, bad)
+    assert res.status == BAD_INPUT
+    assert step.prefilter.r_f_deg == pytest.approx(40.0, abs=1e-9)  # reference kept
+
+
+def test_stuck_sensor_and_garbage_keep_limits(step: ControlStep) -> None:
+    rng = np.random.default_rng(2)
+    step.init(50.0)
+    u_before = step.u_total
+    meas = [50.0] * 50 + list(rng.uniform(-500, 500, 100)) + [math.nan, 50.0] * 20
+    for k, m in enumerate(meas):
+        res = step.step(float(m), 55.0 if k > 10 else 50.0)
+        check_limits(res.u_volt, u_before)
+        u_before = res.u_volt
+        assert res.status >= 0 or res.status in (OUTSIDE, BAD_INPUT)
+    assert np.all(np.isfinite(step.ukf.x_si)) and np.all(np.isfinite(step.ukf.P))
