@@ -57,6 +57,32 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--controller", metavar="FILE", default=None, help="artifact (default: cache)")
     v.add_argument("--quick", action="store_true", help="smaller samples (as CI)")
     v.set_defaults(func=cmd_verify)
+
+    e = sub.add_parser(
+        "emit", help="C99 firmware sources of the law (runs or reuses the synthesis)"
+    )
+    _common(e)
+    e.add_argument("--controller", metavar="FILE", default=None, help="artifact (default: synth)")
+    e.add_argument("--out", metavar="DIR", default="build/etc_sources", help="source directory")
+    e.add_argument("--numeric", choices=("fixed", "float"), default="fixed")
+    e.add_argument("--cache", metavar="DIR", default=str(DEFAULT_CACHE), help="artifact cache")
+    e.add_argument("--jobs", type=int, default=2, help="worker processes of the synthesis")
+    e.add_argument("--scheduler", metavar="ADDRESS", default=None, help=argparse.SUPPRESS)
+    e.add_argument("--quiet", action="store_true", help="no progress bars")
+    e.set_defaults(func=cmd_emit)
+
+    c = sub.add_parser("check", help="flash, RAM and time budget of emitted sources on an MCU")
+    _common(c)
+    c.add_argument("--mcu", required=True, help="profile name (etcgen/data/mcu_profiles.toml)")
+    c.add_argument("--sources", metavar="DIR", default="build/etc_sources", help="emitted dir")
+    c.add_argument(
+        "--instructions",
+        metavar="N|FILE",
+        default=None,
+        help="worst ARM instructions per etc_step, or a JSON file with 'worst_instructions'",
+    )
+    c.add_argument("--opt", choices=("-Os", "-O2"), default="-Os")
+    c.set_defaults(func=cmd_check)
     return ap
 
 
@@ -143,6 +169,64 @@ def _format_synth(out: dict[str, Any]) -> str:
     if "seconds" in out:
         lines.append(f"  {out['seconds']['total']:.1f} s, {out['lps']} LPs")
     return "\n".join(lines)
+
+
+def cmd_emit(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
+    from etcgen.codegen.emit import emit, footprint_text
+    from etcgen.synthesis.artifact import load
+    from etcgen.synthesis.controller import cached_synthesis
+    from etcgen.synthesis.progress import Progress
+
+    if args.controller:
+        path = Path(args.controller)
+        if not path.exists():
+            raise ConfigError(f"--controller {path}: no such file")
+        art, reused = load(path), True
+    else:
+        ctx, is_dask = _executor(args)
+        with ctx as ex:
+            executor = ex.get_executor() if is_dask else ex
+            art, path, reused = cached_synthesis(
+                p, args.cache, executor, Progress(not (args.quiet or args.json))
+            )
+    manifest = emit(art, Path(args.out), numeric=args.numeric)
+    out = {"out": args.out, "controller": str(path), "reused_controller": reused, **manifest}
+    if not args.json:
+        print(f"wrote {args.out} from {path} ({'cached' if reused else 'synthesised'})")
+        print(footprint_text(manifest))
+    return out
+
+
+def _instructions(arg: str | None) -> int | None:
+    if arg is None:
+        return None
+    if arg.isdigit():
+        return int(arg)
+    path = Path(arg)
+    if not path.exists():
+        raise ConfigError(f"--instructions {arg}: neither a count nor an existing file")
+    try:
+        return int(json.loads(path.read_text())["worst_instructions"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"--instructions {arg}: no integer 'worst_instructions' ({exc})") from exc
+
+
+def cmd_check(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
+    from etcgen.codegen.cross import CrossToolsMissingError, cortex_m4_footprint
+    from etcgen.codegen.mcu import McuError, check, check_text, profile
+
+    try:
+        prof = profile(args.mcu)
+        fp = cortex_m4_footprint(Path(args.sources), args.opt)
+    except (McuError, CrossToolsMissingError, FileNotFoundError) as exc:
+        raise ConfigError(str(exc)) from exc
+    res = check(prof, fp.flash_bytes, fp.ram_bytes, _instructions(args.instructions))
+    res["per_file"] = {k: {"flash": f, "ram": r} for k, (f, r) in fp.per_file.items()}
+    res["opt"] = fp.opt
+    if not args.json:
+        print(check_text(res))
+    res["exit_status"] = 1 if res["passed"] is False else 0
+    return res
 
 
 def cmd_verify(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:

@@ -95,3 +95,31 @@ def test_synth_infeasible_current_limit(tmp_path: Path, capsys: pytest.CaptureFi
 def test_verify_missing_controller(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["verify", "--controller", str(tmp_path / "none.npz")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_emit_and_check(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import os
+
+    from etcgen.codegen.cross import cross_tools_available
+
+    cfg = tiny_config(tmp_path)
+    out = tmp_path / "src"
+    args = ["--config", str(cfg), "--cache", str(tmp_path / "cache"), "--jobs", "1", "--quiet"]
+    assert main(["emit", *args, "--out", str(out), "--json"]) == 0
+    man = json.loads(capsys.readouterr().out)
+    assert (out / "manifest.json").exists() and (out / "etc_controller.h").exists()
+    assert man["levels"] == 1 and man["regions"] > 0
+    if not cross_tools_available():
+        if os.environ.get("CI") == "true":
+            pytest.fail("arm-none-eabi-gcc missing under CI")
+        pytest.skip("arm-none-eabi-gcc not installed (scripts/install.sh)")
+    assert main(["check", "--mcu", "nxp_s32k144", "--sources", str(out), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["flash"]["bytes"] > man["table_bytes"] > 0
+    assert res["time"]["status"] == "not measured"
+    assert (
+        main(["check", "--mcu", "nxp_s32k144", "--sources", str(out), "--instructions", "1"]) == 0
+    )
+    capsys.readouterr()
+    assert main(["check", "--mcu", "no_such_part", "--sources", str(out)]) == 2
+    assert "allowed" in capsys.readouterr().err

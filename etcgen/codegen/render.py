@@ -37,6 +37,14 @@ def c_int(x: int) -> str:
     return str(v)
 
 
+def c_int64(x: int) -> str:
+    """An int64_t constant (INT64_C from <stdint.h>)."""
+    v = int(x)
+    if not -(2**63) < v < 2**63:
+        raise ValueError(f"c_int64: {x!r} does not fit int64_t")
+    return f"INT64_C({v})"
+
+
 def c_floats(xs: Iterable[float], per_line: int = 6, indent: int = 4) -> str:
     """Comma-separated float32 literals, wrapped ``per_line`` to a line."""
     items = [c_float(x) for x in xs]
@@ -61,7 +69,9 @@ def environment() -> jinja2.Environment:
         lstrip_blocks=True,
         autoescape=False,
     )
-    env.filters.update(c_float=c_float, c_int=c_int, c_floats=c_floats, c_ints=c_ints)
+    env.filters.update(
+        c_float=c_float, c_int=c_int, c_int64=c_int64, c_floats=c_floats, c_ints=c_ints
+    )
     env.globals["etcgen_version"] = __version__
     return env
 

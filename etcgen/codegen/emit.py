@@ -1,0 +1,140 @@
+"""Write the firmware source directory of a controller artifact (what `etcgen emit` runs).
+
+The directory is self-contained (``gcc -std=c99 -c *.c`` with no other include path):
+etc_controller.h (the public API), etc_law.h / etc_law.c (the law, from :mod:`law_tables`), the
+UKF and DT model sources of the artifact's parameters, an example ``main.c`` (not an ``etc_*.c``
+file, so the CMake build leaves it out) and ``manifest.json`` (files with sha256 and bytes,
+per-table bytes, levels and regions of the artifact, hashes, tightening and index statistics).
+All files are written or none (``render.write_files``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from etcgen import __version__
+from etcgen.codegen.law_c import CTable, law_sources
+from etcgen.codegen.law_tables import STRICT_DELTA, LawTables, build_tables
+from etcgen.codegen.render import render, write_files
+from etcgen.codegen.ukf_c import ukf_sources
+from etcgen.config import ThrottleParams, params_from_dict
+from etcgen.synthesis.artifact import ControllerArtifact
+
+MANIFEST = "manifest.json"
+MANIFEST_FORMAT = "etcgen-firmware"
+
+
+def example_state(art: ControllerArtifact) -> list[float]:
+    """An SI xbar of X^I for the example: the Chebyshev centre of the first piece."""
+    centre = art.xi_pieces()[0].chebyshev()[0]
+    return [float(v) for v in centre / art.scale]
+
+
+def _params(art: ControllerArtifact, params: ThrottleParams | None) -> ThrottleParams:
+    if params is None:
+        return params_from_dict(art.meta["params"])
+    if params.to_dict() != art.meta["params"]:
+        raise ValueError(
+            "the parameters differ from the artifact's (meta['params']): the UKF model would not "
+            "be the one the law was synthesised on; emit with the artifact's parameters"
+        )
+    return params
+
+
+def law_manifest(
+    art: ControllerArtifact, t: LawTables, layout: list[CTable], files: dict[str, str]
+) -> dict[str, Any]:
+    """The manifest of an emitted directory (deterministic: no time, no paths)."""
+    tables = {x.name: x.bytes for x in layout}
+    out: dict[str, Any] = {
+        "format": MANIFEST_FORMAT,
+        "etcgen_version": __version__,
+        "param_hash": art.meta["param_hash"],
+        "artifact_sha256": art.digest(),
+        "numeric": t.numeric,
+        "levels": art.n_levels,
+        "regions": art.n_regions,
+        "regions_per_level": [
+            int((art.arrays["region_level"] == z).sum()) for z in range(t.levels + 1)
+        ],
+        "xi_pieces": int(t.store.xi_first.size - 1),
+        "hyperplanes": int(t.store.rows.shape[0]),
+        "row_refs": int(t.store.refs.size),
+        "tables": tables,
+        "table_bytes": int(sum(tables.values())),
+        "files": {
+            name: {"sha256": hashlib.sha256(text.encode()).hexdigest(), "bytes": len(text.encode())}
+            for name, text in sorted(files.items())
+        },
+        "tightening": {
+            "worst": t.worst_tightening,
+            "median": float(np.median(t.tightening)) if t.tightening.size else 0.0,
+            "strict_delta": STRICT_DELTA,
+            "target_margin": t.target_margin,
+        },
+        "index": t.index.stats(),
+    }
+    out["source_bytes"] = int(sum(f["bytes"] for f in out["files"].values()))
+    if t.fixed is not None:
+        out["fixed_point"] = {
+            "coef_bits": list(t.fixed.widths),
+            "const_bits": t.fixed.c_width,
+            "du_quantum_V": float(np.ldexp(1.0, -t.du_exp)),
+            "input_exponents": [int(e) for e in t.quant.exp],
+        }
+    return out
+
+
+def emit(
+    art: ControllerArtifact,
+    out_dir: str | Path,
+    numeric: str = "fixed",
+    params: ThrottleParams | None = None,
+) -> dict[str, Any]:
+    """Write the source directory of ``art`` into ``out_dir``; returns the manifest."""
+    p = _params(art, params)
+    t = build_tables(art, numeric)
+    files, layout = law_sources(art, t)
+    files.update(ukf_sources(p))
+    files["main.c"] = render(
+        "main_example.c.j2",
+        param_hash=art.meta["param_hash"],
+        summary=f"Example caller of etc_law ({t.numeric}).",
+        example_xbar=example_state(art),
+    )
+    manifest = law_manifest(art, t, layout, files)
+    files[MANIFEST] = json.dumps(manifest, indent=1, sort_keys=True) + "\n"
+    write_files(Path(out_dir), files)
+    return manifest
+
+
+def footprint_text(manifest: dict[str, Any]) -> str:
+    """A short human-readable footprint of an emitted directory."""
+    m = manifest
+    ix = m["index"]
+    lines = [
+        f"controller {m['artifact_sha256'][:16]} (params {m['param_hash']}), {m['numeric']}: "
+        f"{m['levels']} levels, {m['regions']} regions, {m['hyperplanes']} hyperplanes, "
+        f"{m['row_refs']} row references",
+        f"law tables: {m['table_bytes']} bytes ({m['table_bytes'] / 1024:.1f} KiB)",
+    ]
+    for name, nbytes in sorted(m["tables"].items(), key=lambda kv: -kv[1]):
+        lines.append(f"  {name:<16} {nbytes:>9} B")
+    tt = m["tightening"]
+    lines.append(
+        f"tightening: worst {tt['worst']:.3g}, median {tt['median']:.3g} "
+        f"(target margin {tt['target_margin']:.3g}, strictness {tt['strict_delta']:.0e})"
+    )
+    lines.append(
+        f"index: k-d trees of {ix['nodes']} nodes, {ix['leaves']} leaves, {ix['entries']} "
+        f"entries; box test order {'/'.join(ix['box_order'])}; largest candidate list "
+        f"{ix['largest_candidate_list']}, static worst case {ix['worst_case_candidates']} "
+        f"candidates / {ix['worst_case_rows']} rows per call"
+    )
+    lines.append(f"sources: {len(m['files'])} files, {m['source_bytes']} bytes")
+    return "\n".join(lines)

@@ -1,0 +1,241 @@
+"""Render the C law (etc_controller.h, etc_law.h, etc_law.c) from :class:`LawTables`.
+
+Every number reaches the templates as a Python int or float and is formatted there by the
+round-tripping filters of :mod:`etcgen.codegen.render`; this module only chooses C types and
+lays the tables out (``law_layout``), and reports their bytes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from etcgen.codegen.law_index import BOX_OFFSET, BOX_SHIFT, NP
+from etcgen.codegen.law_tables import (
+    ETC_BAD_INPUT,
+    ETC_OUTSIDE,
+    KIND_LOWER,
+    KIND_UPPER,
+    LawTables,
+)
+from etcgen.codegen.render import render
+from etcgen.synthesis.artifact import ControllerArtifact
+
+#: The row kind sits in the top 2 bits of etc_hp_ksh.
+KIND_SHIFT = 6
+#: C element types by (signed, bytes).
+_CTYPES = {
+    (False, 1): "uint8_t",
+    (False, 2): "uint16_t",
+    (False, 4): "uint32_t",
+    (True, 2): "int16_t",
+    (True, 4): "int32_t",
+    (True, 1): "int8_t",
+}
+
+
+@dataclass(frozen=True)
+class CTable:
+    """One const table: name, C element type, values (flattened), shape suffix, bytes."""
+
+    name: str
+    ctype: str
+    values: list[int] | list[float]
+    inner: int  # row length of a 2-D table, 0 for 1-D
+    comment: str
+
+    @property
+    def dims(self) -> str:
+        n = len(self.values)
+        return f"[{n // self.inner}][{self.inner}]" if self.inner else f"[{n}]"
+
+    @property
+    def is_float(self) -> bool:
+        return self.ctype == "float"
+
+    @property
+    def elem_bytes(self) -> int:
+        return {"uint8_t": 1, "int8_t": 1, "uint16_t": 2, "int16_t": 2}.get(self.ctype, 4)
+
+    @property
+    def bytes(self) -> int:
+        return self.elem_bytes * len(self.values)
+
+
+def _unsigned(
+    name: str, values: Any, comment: str, inner: int = 0, ctype: str | None = None
+) -> CTable:
+    v = np.asarray(values, dtype=np.int64).ravel()
+    if v.size == 0:  # C has no empty arrays
+        v = np.zeros(max(inner, 1), dtype=np.int64)
+    top = int(v.max())
+    if int(v.min()) < 0:
+        raise ValueError(f"{name}: negative entries in an unsigned table")
+    nb = 1 if top < 2**8 else 2 if top < 2**16 else 4
+    if ctype is not None:  # a fixed type (a C function takes the table as a parameter)
+        if top >= 2 ** (8 * {"uint8_t": 1, "uint16_t": 2, "uint32_t": 4}[ctype]):
+            raise ValueError(f"{name}: entries exceed {ctype}")
+        return CTable(name, ctype, v.tolist(), inner, comment)
+    return CTable(name, _CTYPES[(False, nb)], v.tolist(), inner, comment)
+
+
+def _signed(name: str, values: Any, bits: int, comment: str, inner: int = 0) -> CTable:
+    v = np.asarray(values, dtype=np.int64).ravel()
+    if v.size == 0:
+        v = np.zeros(max(inner, 1), dtype=np.int64)
+    lim = 2 ** (bits - 1)
+    if int(v.min()) < -lim or int(v.max()) >= lim:
+        raise ValueError(f"{name}: entries exceed {bits} bits")
+    if bits == 24:  # little-endian two's complement byte triplets, one byte of padding
+        u = (v % 2**24).astype(np.int64)
+        b = np.column_stack([u & 0xFF, (u >> 8) & 0xFF, (u >> 16) & 0xFF]).ravel()
+        return CTable(name, "uint8_t", [*b.tolist(), 0], 0, comment + " (int24, LE, padded)")
+    return CTable(name, _CTYPES[(True, bits // 8)], v.tolist(), inner, comment)
+
+
+def _floats(name: str, values: Any, comment: str, inner: int = 0) -> CTable:
+    v = np.asarray(values, dtype=np.float32).ravel()
+    if v.size == 0:
+        v = np.zeros(max(inner, 1), dtype=np.float32)
+    return CTable(name, "float", [float(x) for x in v], inner, comment)
+
+
+def _kind_code(kind: Any) -> Any:
+    """0 state, 1 upper, 2 lower (the C law's row kinds)."""
+    k = np.asarray(kind, dtype=np.int64)
+    return np.where(k == KIND_UPPER, 1, np.where(k == KIND_LOWER, 2, 0))
+
+
+def row_tables(t: LawTables) -> list[CTable]:
+    """The hyperplane tables (fixed: W columns, C, k, kind | sh; float: h, c, kind)."""
+    kind = _kind_code(t.forms.kind)
+    if t.fixed is not None:
+        f = t.fixed
+        if f.sh.size and int(f.sh.max()) >= 1 << KIND_SHIFT:
+            raise ValueError("a du shift does not fit its 6 bits")  # pragma: no cover
+        cols = [
+            _signed(f"etc_hp_w{j}", f.W[:, j], f.widths[j], f"W_{j}, {f.widths[j]}-bit")
+            for j in range(f.W.shape[1])
+        ]
+        return [
+            *cols,
+            _signed("etc_hp_c", f.C, f.c_width, f"C, {f.c_width}-bit"),
+            _unsigned("etc_hp_k", f.k, "V = sum W q + C 2^k", ctype="uint8_t"),
+            _unsigned(
+                "etc_hp_ksh",
+                f.sh + (kind << KIND_SHIFT),
+                "kind << 6 | sh: du bound = V >> sh (floor: upper 1, ceil: lower 2; 0 state)",
+                ctype="uint8_t",
+            ),
+        ]
+    assert t.floats is not None
+    return [
+        _floats("etc_hp_h", t.floats.h, "beta = c + h.x (x SI)", 5),
+        _floats("etc_hp_c", t.floats.c, "tightened constants"),
+        _unsigned("etc_hp_kind", kind, "0 state (beta >= 0), 1 upper, 2 lower", ctype="uint8_t"),
+    ]
+
+
+def polytope_tables(t: LawTables) -> list[CTable]:
+    """Row references (early-exit order), first row of each polytope, boxes."""
+    s, ix = t.store, t.index
+    return [
+        _unsigned("etc_ref", s.refs, "hyperplane of each stored row"),
+        _unsigned("etc_reg_first", s.reg_first, "rows of region k: first[k] .. first[k+1]-1"),
+        _unsigned("etc_xi_first", s.xi_first, "rows of X^I piece k (after the regions')"),
+        _unsigned("etc_reg_box", ix.region_box, "box of p per region", 2 * NP, "uint16_t"),
+        _unsigned("etc_xi_box", ix.xi_box, "box of p per X^I piece", 2 * NP, "uint16_t"),
+    ]
+
+
+def index_tables(t: LawTables) -> list[CTable]:
+    """The per-set trees, concatenated (node and leaf numbers global)."""
+    roots: list[int] = []
+    axis: list[int] = []
+    thr: list[int] = []
+    child: list[int] = []
+    starts: list[int] = []
+    items: list[int] = []
+    for g in t.index.sets:
+        n0, l0 = len(axis), len(starts)
+
+        def glob(c: int, n0: int = n0, l0: int = l0) -> int:
+            return c + n0 if c >= 0 else c - l0
+
+        roots.append(glob(g.root))
+        axis.extend(g.axis.tolist())
+        thr.extend(g.thr.tolist())
+        child.extend(glob(int(c)) for c in g.child.ravel())
+        starts.extend((g.leaf_start[:-1] + len(items)).tolist())
+        items.extend(g.leaf_items.tolist())
+    starts.append(len(items))
+    big = max([len(axis), len(starts), 1])
+    cbits = 16 if big < 2**15 else 32
+    return [
+        _signed("etc_set_root", roots, cbits, "root of each set's tree (< 0: leaf -(l + 1))"),
+        _unsigned("etc_node_axis", axis, "p coordinate of each node", ctype="uint8_t"),
+        _signed("etc_node_thr", thr, 32, "p[axis] < thr: left child"),
+        _signed("etc_node_child", child, cbits, "left, right (< 0: leaf -(l + 1))", 2),
+        _unsigned("etc_leaf_start", starts, "first list entry of each leaf"),
+        _unsigned("etc_leaf_item", items, "candidates (search order)"),
+        _unsigned("etc_box_perm", t.index.box_perm, "box coordinates, most selective first"),
+    ]
+
+
+def law_layout(t: LawTables) -> list[CTable]:
+    return [*row_tables(t), *polytope_tables(t), *index_tables(t)]
+
+
+def _context(art: ControllerArtifact, t: LawTables, tables: list[CTable]) -> dict[str, Any]:
+    q = t.quant
+    total = sum(x.bytes for x in tables)
+    summary = (
+        f"Time-optimal law: {t.levels} cost levels, {t.regions} regions, "
+        f"{t.store.rows.shape[0]} hyperplanes, {total} table bytes ({t.numeric})."
+    )
+    ctx: dict[str, Any] = {
+        "param_hash": art.meta["param_hash"],
+        "artifact_sha256": art.digest(),
+        "summary": summary,
+        "fixed": t.numeric == "fixed",
+        "tables": tables,
+        "table_bytes": total,
+        "levels": t.levels,
+        "regions": t.regions,
+        "hyperplanes": int(t.store.rows.shape[0]),
+        "n_sets": len(t.index.sets),
+        "n_p": NP,
+        "outside": ETC_OUTSIDE,
+        "bad_input": ETC_BAD_INPUT,
+        "in_lo": [float(v) for v in q.lo],
+        "in_hi": [float(v) for v in q.hi],
+        "in_mul": [float(np.ldexp(1.0, int(e))) for e in q.exp],
+        "in_zero": [int(z) for z in q.zero],
+        "box_offset": BOX_OFFSET,
+        "box_shift": BOX_SHIFT,
+        "kind_shift": KIND_SHIFT,
+        "du_quantum": float(np.ldexp(1.0, -t.du_exp)),
+        "du_max_q": t.du_max_q,
+        "du_max_f": float(t.du_max_f),
+        "zero_num": t.zero_num,
+        "zero_den": t.zero_den,
+        "zero_frac_f": float(t.zero_frac_f),
+        "bonus_q": t.bonus_q,
+        "bonus_f": float(t.bonus_f),
+        "worst_tightening": t.worst_tightening,
+        "target_margin": t.target_margin,
+    }
+    if t.fixed is not None:
+        ctx["widths"] = list(t.fixed.widths)
+        ctx["c_width"] = t.fixed.c_width
+    return ctx
+
+
+def law_sources(art: ControllerArtifact, t: LawTables) -> tuple[dict[str, str], list[CTable]]:
+    """({file name: text} of etc_controller.h, etc_law.h, etc_law.c; the table layout)."""
+    tables = law_layout(t)
+    ctx = _context(art, t, tables)
+    names = ("etc_controller.h", "etc_law.h", "etc_law.c")
+    return {name: render(f"{name}.j2", **ctx) for name in names}, tables

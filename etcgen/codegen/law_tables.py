@@ -1,0 +1,604 @@
+"""Fixed-point (or float32) tables of the online law (paper Sec. IV-C, eq. 39) from an artifact.
+
+The C law ``etc_law`` (templates ``etc_law.c.j2``) and its bit-exact Python model
+(:mod:`etcgen.codegen.law_model`) both read these tables. Everything here is decided at emit time
+from the artifact alone (no cache in git).
+
+**Input quantisation.** etc_law receives xbar = [omega_rad_s, theta_deg, m_f_Nm, u_prev_V, r_deg]
+(SI, float32). Component j is first checked against the artifact's input box (float32 bounds
+rounded inward, so the C box lies inside the reference's; NaN fails every comparison), then
+quantised as ``q_j = trunc(x_j * 2^e_j) - Z_j`` (int32): multiplying a float32 by a power of two
+is exact, so the only error is the truncation, |x_j 2^e_j - (q_j + Z_j)| < 1 (and exactly 0 where
+every float32 of the box is a multiple of 2^-e_j, e.g. theta, r >= 8 deg). e_j is the largest
+exponent with |q_j| < 2^Q_BITS over the box; Z_j centres the range (theta and r share e and Z,
+so q_r - q_theta is r - theta exactly). The internal scaling of the artifact (``art.scale``,
+m_f x 1e4) is folded into the row coefficients at emit time instead of being applied to the
+input in float32 (exact in the former, rounded in the latter).
+
+**Rows.** Every row a du + g.x <= b of a region (internal units, row-normalised in R^6) and of
+an X^I piece (a = 0) is stored once (identical rows of different regions are shared) in one of
+three forms of beta(x) = c + h.x_SI:
+
+* upper, a > DU_COEF_MIN: du <= beta with h = -g scale / a, c = b / a;
+* lower, a < -DU_COEF_MIN: du >= beta, same h and c;
+* state, |a| <= DU_COEF_MIN: 0 <= beta with h = -g scale, c = b - |a| du_max. The reference law
+  keeps rows with ELIM_ZERO_COEF < |a| <= DU_COEF_MIN as du rows; here they become state rows
+  tightened by |a| du_max, which implies the du row for every |du| <= du_max (the C law clamps
+  its interval to the du box), so the fixed-point code never multiplies by a huge 1/a.
+
+**Fixed-point evaluation** (numeric = "fixed"): per stored row the integers W_j (per-column width
+16, 24 or 32 bits, chosen from the data), C (24 or 32 bits) and the exponents s, k <= K_MAX give
+the int64
+
+    V = sum_j W_j q_j + C 2^k,    V / 2^s ~ beta_tightened(x),
+
+with W_j = round(h_j 2^-e_j 2^s). A state row holds iff V >= 0; an upper (lower) row gives the
+du bound floor(V / 2^(s - e_u)) (ceil) in the common du quantum 2^-e_u. The accumulation never
+overflows: ``encode_fixed`` checks sum_j |W_j| max|q_j| + |C| 2^k < 2^62 for every row.
+
+**Tightening** (the proof of conservativeness, per row, in row-normalised internal units). With
+d_j = |W_j 2^-s - w_j| (the coefficient rounding, w_j = h_j 2^-e_j) and f_j the truncation of q_j:
+
+    |beta(x) - (V / 2^s - (C 2^k / 2^s - c_t))| <= E = sum_j |w_j| F_j + sum_j d_j max|q_j| + eps64
+
+where c_t is the tightened constant and eps64 bounds the float64 arithmetic of this module. C is
+rounded towards the safe side (floor for state and upper rows, ceil for lower rows) and so is the
+final shift, so neither adds error. The constant is moved by tau / |a'| (a' = a for du rows, 1 for
+state rows) with tau = |a'| E + STRICT_DELTA (+ |a| du_max for near-state rows): any (x, du)
+the integer code accepts then satisfies the float row with slack >= STRICT_DELTA. The largest tau
+must not exceed ``meta["margins"]["target_margin"]``, the margin by which the synthesis shrank
+every target set; ``build_tables`` raises ``LawTablesError`` otherwise.
+
+**Float32 evaluation** (numeric = "float"): beta = fl(c~ + h~_0 x_0 + ... + h~_4 x_4) in this
+order (``-ffp-contract=off``: no fused multiply-add), with h~ = float32(h) per SI unit and
+E = sum_j |h~_j - h_j| X_j + gamma_6 (|c~| + sum_j |h~_j| X_j) + 6 * 2^-149 + eps64 (X_j = max |x_j|
+over the box; gamma_6 = 6u / (1 - 6u), u = 2^-24, Higham's bound for recursive summation).
+
+**Why no tie rule between cells is needed.** The reference law (``ReferenceLaw.active_ok``)
+skips a region whose dynamics i is not the one the DT model applies, i.e. where a cell of lower
+index also holds (x, du) (closed cells share facets). A point the C law accepts satisfies every
+row of its region H_i^z with slack >= STRICT_DELTA, so the 6-D ball of radius STRICT_DELTA around
+it lies in H_i^z, a subset of the cell Dbar_i; its image (x, u = u_prev + du) has a 5-D ball of
+the same radius inside the PWA cell of dynamics i. Cells of a partition have disjoint interiors,
+so (x, u) is at least STRICT_DELTA away from every other cell: the DT model's cell tolerance
+(1e-9, ``PWAModel.locate``) cannot make a lower cell hold unless that cell's Hoffman constant
+exceeds STRICT_DELTA / 1e-9 = 1000. The C law therefore needs no active-dynamics test. By the
+same argument the reference's midpoint of region k (which has slack >= STRICT_DELTA / 2 in the
+cell, the slack being linear along du) passes ``active_ok``, so the C level is never below the
+reference's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from etcgen.geometry.tolerances import ELIM_ZERO_COEF
+from etcgen.synthesis.artifact import ControllerArtifact
+from etcgen.synthesis.augmented import I_R, I_TH, NXB
+from etcgen.synthesis.law import BAD_INPUT, OUTSIDE
+
+if TYPE_CHECKING:
+    from etcgen.codegen.law_index import LawIndex
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Status codes of etc_law (equal to the reference law's and to the C header's).
+ETC_OUTSIDE = OUTSIDE
+ETC_BAD_INPUT = BAD_INPUT
+#: |q_j| < 2^Q_BITS over the input box (int64 accumulation headroom, see ``encode_fixed``).
+Q_BITS = 28
+#: Slack (row-normalised internal units) by which every accepted point satisfies its float rows.
+STRICT_DELTA = 1e-6
+#: The near-state rows' extra tightening |a| du_max stays below this (row units).
+NEAR_STATE_TIGHTENING = 5e-5
+#: The du quantum 2^-e_u is the finest with |du| <= du_max below 2^FLOAT_EXACT_BITS quanta, so
+#: the integer du converts to float32 exactly.
+FLOAT_EXACT_BITS = 24
+#: Storage widths tried for the coefficient columns and the constant (bits).
+COEF_WIDTHS = (16, 24, 32)
+CONST_WIDTHS = (24, 32)
+#: The chosen widths keep the worst tightening below this fraction of the target margin.
+TIGHTENING_BUDGET_FRACTION = 0.5
+#: Per-row exponent used when a row has no state coefficient (a pure du bound).
+S_NO_COEF = 40
+#: |V| bound of the int64 accumulation (leaves a factor 2 of headroom to INT64_MAX).
+ACC_LIMIT = 2**62
+#: C 2^k is computed as the 32 x 32 -> 64-bit product C * (int32)2^k: k <= 30.
+K_MAX = 30
+#: Relative accuracy of the float64 arithmetic of this module (a few ulps, generous).
+EPS64 = 64 * 2.0**-53
+#: float32 unit roundoff, Higham's gamma_6 and the subnormal absolute error of 6 operations.
+U32 = 2.0**-24
+GAMMA6 = 6 * U32 / (1 - 6 * U32)
+TINY32 = 6 * 2.0**-149
+
+NUMERIC = ("fixed", "float")
+KIND_STATE, KIND_UPPER, KIND_LOWER = 0, 1, -1
+
+
+class LawTablesError(ValueError):
+    """The artifact cannot be turned into conservative tables (names the field at fault)."""
+
+
+# ---- input quantisation ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Quantizer:
+    """Input box and int32 quantisation q_j = trunc(x_j 2^exp_j) - zero_j of the SI xbar."""
+
+    lo: NDArray[np.float32]  # float32 box, rounded inward
+    hi: NDArray[np.float32]
+    exp: IntArray
+    zero: IntArray
+    qmax: IntArray  # max |q_j| over the box
+    trunc: Array  # bound on the truncation |x 2^e - (q + Z)| (0 or 1)
+    xmax: Array  # max |x_j| over the box (SI)
+    scale: Array  # internal = SI * scale
+
+    def quantize(self, X: NDArray[Any]) -> tuple[NDArray[np.bool_], NDArray[np.float32], IntArray]:
+        """(good, float32 xbar, q) of SI states as the C code computes them (q = 0 if bad)."""
+        X32 = np.atleast_2d(np.asarray(X)).astype(np.float32)
+        with np.errstate(invalid="ignore"):
+            good = np.all(np.isfinite(X32) & (X32 >= self.lo) & (X32 <= self.hi), axis=1)
+        mul = np.ldexp(np.float32(1.0), self.exp.astype(np.int32)).astype(np.float32)
+        X0 = np.where(good[:, None], X32, np.float32(0.0)).astype(np.float32)
+        Q = (X0 * mul).astype(np.int64) - self.zero
+        return good, X32, np.where(good[:, None], Q, 0)
+
+
+def _f32_inward(x: float, up: bool) -> np.float32:
+    """The float32 nearest to x on the inner side (>= x if ``up``, else <= x)."""
+    v = np.float32(x)
+    if up and float(v) < x:
+        v = np.nextafter(v, np.float32(np.inf))
+    if not up and float(v) > x:
+        v = np.nextafter(v, np.float32(-np.inf))
+    return np.float32(v)
+
+
+def quantizer(art: ControllerArtifact) -> Quantizer:
+    """The quantisation of the artifact's input box (``meta["input_box_si"]``)."""
+    box = art.meta["input_box_si"]
+    lo_d, hi_d = np.asarray(box["lo"], dtype=float), np.asarray(box["hi"], dtype=float)
+    if lo_d.shape != (NXB,) or not np.all(lo_d < hi_d) or not np.all(np.isfinite(lo_d + hi_d)):
+        raise LawTablesError(f"meta['input_box_si'] must be a finite box of {NXB} ranges")
+    lo = np.array([_f32_inward(v, True) for v in lo_d], dtype=np.float32)
+    hi = np.array([_f32_inward(v, False) for v in hi_d], dtype=np.float32)
+    glo, ghi = lo.astype(float), hi.astype(float)
+    for j in (I_TH, I_R):  # theta and r share e and Z: q_r - q_theta is r - theta
+        glo[j], ghi[j] = min(glo[I_TH], glo[I_R]), max(ghi[I_TH], ghi[I_R])
+    exp, zero = np.zeros(NXB, dtype=np.int64), np.zeros(NXB, dtype=np.int64)
+    for j in range(NXB):
+        exp[j], zero[j] = _exponent(float(glo[j]), float(ghi[j]))
+    q_lo = np.trunc(np.ldexp(lo.astype(float), exp)).astype(np.int64) - zero
+    q_hi = np.trunc(np.ldexp(hi.astype(float), exp)).astype(np.int64) - zero
+    # every float32 with |x| >= 2^(23 - e) is a multiple of 2^-e: no truncation error
+    least = np.where(glo > 0, glo, np.where(ghi < 0, -ghi, 0.0))
+    trunc = np.where(least >= np.ldexp(1.0, 23 - exp), 0.0, 1.0)
+    return Quantizer(
+        lo=lo,
+        hi=hi,
+        exp=exp,
+        zero=zero,
+        qmax=np.maximum(np.abs(q_lo), np.abs(q_hi)),
+        trunc=trunc,
+        xmax=np.maximum(np.abs(glo), np.abs(ghi)),
+        scale=art.scale,
+    )
+
+
+def _exponent(lo: float, hi: float) -> tuple[int, int]:
+    """Largest e with |trunc(x 2^e) - Z| < 2^Q_BITS and |x 2^e| < 2^31 on [lo, hi], and the
+    centre Z = round(mid 2^e) (0 for a symmetric box)."""
+    mid = 0.5 * (lo + hi)
+    half = max(hi - mid, mid - lo)
+    e = math.floor(math.log2((2**Q_BITS - 2) / half))
+    while True:
+        z = round(math.ldexp(mid, e))
+        ends = [math.trunc(math.ldexp(v, e)) for v in (lo, hi)]
+        if max(abs(v - z) for v in ends) < 2**Q_BITS - 1 and max(map(abs, ends)) < 2**31 - 1:
+            return e, z
+        e -= 1
+
+
+# ---- the rows in float64 ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RowForms:
+    """The stored rows as beta(x_SI) = c + h.x_SI (du <=, du >= or 0 <= beta by ``kind``)."""
+
+    kind: IntArray  # KIND_UPPER, KIND_LOWER, KIND_STATE
+    h: Array  # (n, 5) per SI unit
+    c: Array  # (n,)
+    weight: Array  # |a'|: row units per beta unit (|a| for du rows, 1 for state rows)
+    extra: Array  # near-state tightening |a| du_max (row units), else 0
+
+    @property
+    def safe_dir(self) -> IntArray:
+        """-1 where beta must be lowered to be conservative (state, upper), +1 (lower)."""
+        return np.where(self.kind == KIND_LOWER, 1, -1).astype(np.int64)
+
+
+def du_coef_min(du_max: float) -> float:
+    """|a| at or below which a row is stored as a (tightened) state row."""
+    return max(ELIM_ZERO_COEF, NEAR_STATE_TIGHTENING / du_max)
+
+
+def row_forms(rows: Array, scale: Array, du_max: float) -> RowForms:
+    """Forms of rows [g (5), a, b] (internal units, row-normalised)."""
+    g, a, b = rows[:, :NXB], rows[:, NXB], rows[:, NXB + 1]
+    amin = du_coef_min(du_max)
+    kind = np.where(a > amin, KIND_UPPER, np.where(a < -amin, KIND_LOWER, KIND_STATE))
+    weight = np.where(kind == KIND_STATE, 1.0, np.abs(a))
+    sdiv = np.where(kind == KIND_STATE, 1.0, a)
+    extra = np.where(kind == KIND_STATE, np.abs(a) * du_max, 0.0)
+    h = -(g * scale[None, :]) / sdiv[:, None]
+    c = b / sdiv - extra
+    return RowForms(kind.astype(np.int64), h, c, weight, extra)
+
+
+# ---- fixed-point encoding ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FixedRows:
+    """Integer rows: V = sum_j W[:, j] q_j + C 2^k; du bound = V >> sh (floor / ceil)."""
+
+    widths: tuple[int, ...]  # per coefficient column (bits)
+    c_width: int
+    W: IntArray  # (n, 5)
+    C: IntArray
+    k: IntArray
+    sh: IntArray  # s - e_u for du rows, 0 for state rows
+    s: IntArray
+    tightening: Array  # tau per row (row units)
+
+
+def _limit(bits: int) -> int:
+    return 2 ** (bits - 1) - 1
+
+
+def _row_exponents(w: Array, widths: tuple[int, ...]) -> IntArray:
+    """Largest s with |round(w_j 2^s)| within every column's width (S_NO_COEF if w = 0)."""
+    lim = np.array([_limit(b) for b in widths], dtype=float)
+    aw = np.abs(w)
+    with np.errstate(divide="ignore"):
+        sj = np.where(aw > 0, np.floor(np.log2(lim[None, :] / np.where(aw > 0, aw, 1.0))), np.inf)
+    s = np.min(sj, axis=1)
+    return np.where(np.isfinite(s), np.minimum(s, 62), S_NO_COEF).astype(np.int64)
+
+
+def encode_fixed(
+    forms: RowForms, quant: Quantizer, du_exp: int, widths: tuple[int, ...], c_width: int
+) -> FixedRows | None:
+    """Integer rows at the given storage widths, or None if a du row cannot be represented
+    (its exponent would fall below e_u). The tightening proof is in the module doc."""
+    w = forms.h * np.ldexp(1.0, -quant.exp)[None, :]  # per LSB of q
+    c0 = forms.c + w @ quant.zero.astype(float)  # constant of the centred q
+    s = _row_exponents(w, widths)
+    if np.any((forms.kind != KIND_STATE) & (s < du_exp)):
+        return None
+    for _ in range(64):
+        enc = _encode_at(forms, quant, w, c0, s, c_width)
+        over = (_acc_bound(enc[0], enc[1], enc[2], quant.qmax) >= ACC_LIMIT) | (enc[2] > K_MAX)
+        if not over.any():
+            break
+        s = np.where(over, s - 1, s)
+        if np.any((forms.kind != KIND_STATE) & (s < du_exp)):
+            return None
+    else:  # pragma: no cover - the bound and k shrink by 2 per step
+        raise LawTablesError("int64 accumulation bound or k <= K_MAX not reached")
+    W, C, k, tau = enc
+    sh = np.where(forms.kind == KIND_STATE, 0, s - du_exp)
+    return FixedRows(widths, c_width, W, C, k, sh.astype(np.int64), s, tau)
+
+
+def _encode_at(
+    forms: RowForms, quant: Quantizer, w: Array, c0: Array, s: IntArray, c_width: int
+) -> tuple[IntArray, IntArray, IntArray, Array]:
+    """(W, C, k, tau) for the row exponents s."""
+    p = np.ldexp(1.0, s)[:, None]
+    W = np.rint(w * p)
+    d = np.abs(W / p - w)
+    qmax = quant.qmax.astype(float)
+    mag = np.abs(c0) + np.abs(w) @ np.abs(quant.zero.astype(float)) + np.abs(w) @ qmax
+    E = np.abs(w) @ quant.trunc + d @ qmax + EPS64 * mag
+    tau = forms.weight * E + STRICT_DELTA + forms.extra
+    t = c0 + forms.safe_dir * (tau / forms.weight)
+    t = t + forms.safe_dir * EPS64 * np.abs(t)  # the float64 rounding of t, to the safe side
+    C, k = _constant(t, s, forms.safe_dir, c_width)
+    return W.astype(np.int64), C, k, tau
+
+
+def _constant(t: Array, s: IntArray, safe_dir: IntArray, c_width: int) -> tuple[IntArray, IntArray]:
+    """C, k with C 2^k ~ t 2^s rounded to the safe side and |C| within ``c_width`` bits."""
+    lim = _limit(c_width)
+    at = np.abs(t) * np.ldexp(1.0, s)
+    with np.errstate(divide="ignore"):
+        k = np.where(at > 0, np.ceil(np.log2(np.maximum(at, 1e-300) / (lim - 1))), 0)
+    k = np.maximum(k, 0).astype(np.int64)
+    for _ in range(4):
+        x = t * np.ldexp(1.0, s - k)
+        C = np.where(safe_dir < 0, np.floor(x), np.ceil(x))
+        big = np.abs(C) > lim
+        if not big.any():
+            return C.astype(np.int64), k
+        k = k + big
+    raise LawTablesError("constant does not fit its width")  # pragma: no cover
+
+
+def _acc_bound(W: IntArray, C: IntArray, k: IntArray, qmax: IntArray) -> NDArray[np.float64]:
+    """Upper bound of |V| = |sum W q + C 2^k| per row (float64, rounded up by 1e-12)."""
+    b = np.abs(W).astype(float) @ qmax.astype(float) + np.abs(C) * np.ldexp(1.0, k)
+    return b * (1 + 1e-12)
+
+
+def choose_fixed(forms: RowForms, quant: Quantizer, du_exp: int, budget: float) -> FixedRows:
+    """The narrowest storage (bytes per row) whose worst tightening stays within ``budget``;
+    ties go to the smaller worst tightening. Falls back to all-32-bit storage."""
+    best: tuple[int, float, FixedRows] | None = None
+    for widths in itertools.product(COEF_WIDTHS, repeat=NXB):
+        for cw in CONST_WIDTHS:
+            size = sum(widths) // 8 + cw // 8
+            if best is not None and size > best[0]:
+                continue
+            enc = encode_fixed(forms, quant, du_exp, widths, cw)
+            if enc is None or enc.tightening.size == 0:
+                worst = 0.0 if enc is not None else np.inf
+            else:
+                worst = float(enc.tightening.max())
+            if enc is None or worst > budget:
+                continue
+            if best is None or (size, worst) < (best[0], best[1]):
+                best = (size, worst, enc)
+    if best is None:
+        enc = encode_fixed(forms, quant, du_exp, (32,) * NXB, 32)
+        if enc is None:
+            raise LawTablesError("a du row cannot be represented in 32-bit fixed point")
+        return enc
+    return best[2]
+
+
+# ---- float32 encoding -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FloatRows:
+    """float32 rows: beta = fl(c + h_0 x_0 + ... + h_4 x_4)."""
+
+    h: NDArray[np.float32]  # (n, 5)
+    c: NDArray[np.float32]
+    tightening: Array
+
+
+def encode_float(forms: RowForms, quant: Quantizer) -> FloatRows:
+    """float32 rows tightened by the float32 rounding bound of the module doc."""
+    h32 = forms.h.astype(np.float32)
+    X = quant.xmax
+    dh = np.abs(h32.astype(float) - forms.h) @ X
+    hx = np.abs(h32.astype(float)) @ X
+    mag_c = np.abs(forms.c)
+    for _ in range(8):
+        E = dh + GAMMA6 * (mag_c + hx) + TINY32 + EPS64 * (np.abs(forms.c) + np.abs(forms.h) @ X)
+        tau = forms.weight * E + STRICT_DELTA + forms.extra
+        t = forms.c + forms.safe_dir * (tau / forms.weight)
+        c32 = _f32_directed(t, forms.safe_dir)
+        new = np.abs(c32.astype(float))
+        if np.all(new <= mag_c):
+            return FloatRows(h32, c32, tau)
+        mag_c = np.maximum(mag_c, new)
+    raise LawTablesError("float32 tightening did not converge")  # pragma: no cover
+
+
+def _f32_directed(t: Array, safe_dir: IntArray) -> NDArray[np.float32]:
+    """float32 of t rounded down (safe_dir < 0) or up (safe_dir > 0)."""
+    v = t.astype(np.float32)
+    down = (safe_dir < 0) & (v.astype(float) > t)
+    up = (safe_dir > 0) & (v.astype(float) < t)
+    v = np.where(down, np.nextafter(v, np.float32(-np.inf)), v)
+    v = np.where(up, np.nextafter(v, np.float32(np.inf)), v)
+    return v.astype(np.float32)
+
+
+# ---- the tables --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RowStore:
+    """The distinct rows and, per region / X^I piece, its row references (regions first, then
+    X^I pieces, in one array)."""
+
+    rows: Array  # (n, 7): g (5), a, b
+    refs: IntArray  # hyperplane index per stored row reference
+    reg_first: IntArray  # (R + 1,) into refs
+    xi_first: IntArray  # (P + 1,) into refs (after the regions')
+
+    def polytope_refs(self, xi: bool, k: int) -> IntArray:
+        first = self.xi_first if xi else self.reg_first
+        return self.refs[first[k] : first[k + 1]]
+
+
+def row_store(art: ControllerArtifact) -> RowStore:
+    """Distinct rows in order of first use (X^I pieces' rows get a = 0); references in the
+    artifact's row order."""
+    a = art.arrays
+    reg = np.column_stack([a["region_A"], a["region_b"]])
+    xi = np.column_stack([a["xi_A"], np.zeros(a["xi_A"].shape[0]), a["xi_b"]])
+    allrows = np.vstack([reg, xi]).astype(float)
+    _, first, inv = np.unique(allrows, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    ids = rank[inv.ravel()].astype(np.int64)
+    return RowStore(
+        rows=allrows[first[order]],
+        refs=ids,
+        reg_first=a["region_ptr"].astype(np.int64),
+        xi_first=a["xi_ptr"].astype(np.int64) + reg.shape[0],
+    )
+
+
+def ordered_store(
+    store: RowStore, forms: RowForms, boxes: tuple[Array, Array], scale: Array, du_max: float
+) -> RowStore:
+    """The store with each polytope's rows in early-exit order (``law_order``)."""
+    from etcgen.codegen.law_order import polytope_order
+
+    parts = []
+    for xi, box in ((False, boxes[0]), (True, boxes[1])):
+        for k in range(box.shape[0]):
+            hp = store.polytope_refs(xi, k)
+            seed = k + (1 << 20) * xi
+            order = polytope_order(hp, forms.kind, forms.h, forms.c, box[k], scale, du_max, seed)
+            parts.append(order)
+    refs = np.concatenate(parts) if parts else store.refs
+    assert refs.size == store.refs.size
+    return dataclasses.replace(store, refs=refs.astype(np.int64))
+
+
+@dataclass(frozen=True)
+class LawTables:
+    """Everything etc_law needs."""
+
+    numeric: str
+    quant: Quantizer
+    store: RowStore
+    forms: RowForms
+    fixed: FixedRows | None
+    floats: FloatRows | None
+    du_exp: int
+    du_max: float
+    du_max_q: int
+    du_max_f: np.float32
+    zero_num: int
+    zero_den: int
+    zero_frac_f: np.float32
+    bonus_q: int
+    bonus_f: np.float32
+    levels: int  # cost levels N (level sets 0..N)
+    regions: int
+    target_margin: float
+    index: LawIndex
+
+    @property
+    def tightening(self) -> Array:
+        rows = self.fixed if self.fixed is not None else self.floats
+        assert rows is not None
+        return rows.tightening
+
+    @property
+    def worst_tightening(self) -> float:
+        t = self.tightening
+        return float(t.max()) if t.size else 0.0
+
+
+def _zero_fraction(x: float) -> tuple[int, int]:
+    f = Fraction(x)
+    if f.denominator > 2**16 or not 0 <= f < Fraction(1, 2):
+        raise LawTablesError(
+            f"meta['law']['zero_margin_fraction'] = {x} must be a binary fraction in [0, 0.5) "
+            "with a denominator <= 2^16, so that the integer rule equals the reference's"
+        )
+    return f.numerator, f.denominator
+
+
+def du_exponent(du_max: float) -> int:
+    """e_u: the finest du quantum 2^-e_u with du_max 2^e_u <= 2^FLOAT_EXACT_BITS."""
+    return math.floor(math.log2(2**FLOAT_EXACT_BITS / du_max))
+
+
+def _rows(
+    art: ControllerArtifact, forms: RowForms, quant: Quantizer, numeric: str, e_u: int
+) -> tuple[FixedRows | None, FloatRows | None]:
+    """The encoded rows, checked against the synthesis target margin."""
+    margin = float(art.meta["margins"]["target_margin"])
+    fixed: FixedRows | None = None
+    floats: FloatRows | None = None
+    if numeric == "fixed":
+        fixed = choose_fixed(forms, quant, e_u, TIGHTENING_BUDGET_FRACTION * margin)
+        tau = fixed.tightening
+    else:
+        floats = encode_float(forms, quant)
+        tau = floats.tightening
+    worst = float(tau.max()) if tau.size else 0.0
+    if worst > margin:
+        raise LawTablesError(
+            f"the worst {numeric} tightening {worst:.3g} exceeds meta['margins']"
+            f"['target_margin'] = {margin:.3g} (the synthesis margin design.target_margin): the "
+            "successor of an accepted state could leave the next level's set; raise "
+            "design.target_margin"
+        )
+    return fixed, floats
+
+
+def _index(
+    art: ControllerArtifact, quant: Quantizer, store: RowStore, forms: RowForms, du_max: float
+) -> tuple[RowStore, LawIndex]:
+    """Boxes (LPs), the early-exit row order and the trees."""
+    from etcgen.codegen.law_index import build_index, projection_boxes
+
+    boxes = (
+        projection_boxes([art.region(k) for k in range(art.n_regions)]),
+        projection_boxes(art.xi_pieces()),
+    )
+    store = ordered_store(store, forms, boxes, quant.scale, du_max)
+    index = build_index(
+        quant,
+        boxes[0],
+        boxes[1],
+        np.diff(store.reg_first),
+        np.diff(store.xi_first),
+        art.arrays["region_level"],
+    )
+    return store, index
+
+
+def build_tables(art: ControllerArtifact, numeric: str = "fixed") -> LawTables:
+    """The law's tables for ``numeric`` "fixed" (int32 / int64) or "float" (float32)."""
+    if numeric not in NUMERIC:
+        raise LawTablesError(f"numeric must be one of {', '.join(NUMERIC)}; got {numeric!r}")
+    m = art.meta
+    du_max = float(m["params"]["limits"]["du_max_V"])
+    law = m["law"]
+    num, den = _zero_fraction(float(law["zero_margin_fraction"]))
+    bonus = float(law["zero_bonus"])
+    if not bonus > 2 * du_max:
+        raise LawTablesError(f"meta['law']['zero_bonus'] = {bonus} must exceed 2 du_max")
+    quant = quantizer(art)
+    store = row_store(art)
+    forms = row_forms(store.rows, quant.scale, du_max)
+    e_u = du_exponent(du_max)
+    fixed, floats = _rows(art, forms, quant, numeric, e_u)
+    store, index = _index(art, quant, store, forms, du_max)
+    return LawTables(
+        numeric=numeric,
+        quant=quant,
+        store=store,
+        forms=forms,
+        fixed=fixed,
+        floats=floats,
+        du_exp=e_u,
+        du_max=du_max,
+        du_max_q=math.floor(math.ldexp(du_max, e_u)),
+        du_max_f=_f32_inward(du_max, False),
+        zero_num=num,
+        zero_den=den,
+        zero_frac_f=np.float32(law["zero_margin_fraction"]),
+        bonus_q=round(math.ldexp(bonus, e_u)),
+        bonus_f=np.float32(bonus),
+        levels=int(art.arrays["region_level"].max(initial=0)),
+        regions=art.n_regions,
+        target_margin=float(m["margins"]["target_margin"]),
+        index=index,
+    )

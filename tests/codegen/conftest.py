@@ -1,0 +1,82 @@
+"""Fixtures of the generated-law tests: a SMALL artifact synthesised once per session (2 levels,
+25 regions per level, ~10 s), its emitted sources (fixed and float32), the cffi bindings and
+the test states in categories."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from etcgen.codegen.emit import emit
+from etcgen.codegen.law_model import LawModel
+from etcgen.codegen.law_tables import LawTables, build_tables
+from etcgen.codegen.law_vectors import law_states
+from etcgen.config import load_params
+from etcgen.synthesis.artifact import ControllerArtifact
+from etcgen.synthesis.controller import synthesize
+from etcgen.synthesis.law import LawResult
+from sil.cbuild import build_shared, load
+
+
+@dataclass
+class Emitted:
+    """One emitted directory with its tables, model and C binding."""
+
+    numeric: str
+    dir: Path
+    manifest: dict[str, Any]
+    tables: LawTables
+    model: LawModel
+    ffi: Any
+    lib: Any
+
+    def c_law(self, X: np.ndarray) -> LawResult:
+        """etc_law through cffi, state by state."""
+        x = self.ffi.new("float[5]")
+        du = self.ffi.new("float *")
+        n = X.shape[0]
+        lev, reg, out = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n)
+        for i in range(n):
+            x[0:5] = [float(v) for v in X[i]]
+            lev[i] = self.lib.etc_law(x, du)
+            reg[i] = self.lib.etc_law_region()
+            out[i] = du[0]
+        return LawResult(out, lev, reg)
+
+
+@pytest.fixture(scope="session")
+def small_artifact() -> ControllerArtifact:
+    p = load_params().replace("design", levels=2, level_cap=25, switch_subdivisions=1)
+    return synthesize(p)[0]
+
+
+def _emitted(art: ControllerArtifact, d: Path, numeric: str) -> Emitted:
+    manifest = emit(art, d, numeric)
+    t = build_tables(art, numeric)
+    so = build_shared([d / "etc_law.c"], [d], f"etc_law_{numeric}")
+    ffi, lib = load(d / "etc_controller.h", so)
+    return Emitted(numeric, d, manifest, t, LawModel(t), ffi, lib)
+
+
+@pytest.fixture(scope="session")
+def fixed_law(
+    small_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory
+) -> Emitted:
+    return _emitted(small_artifact, tmp_path_factory.mktemp("law_fixed"), "fixed")
+
+
+@pytest.fixture(scope="session")
+def float_law(
+    small_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory
+) -> Emitted:
+    return _emitted(small_artifact, tmp_path_factory.mktemp("law_float"), "float")
+
+
+@pytest.fixture(scope="session")
+def states(small_artifact: ControllerArtifact) -> dict[str, np.ndarray]:
+    """~10 000 states in the categories of etcgen.codegen.law_vectors."""
+    return law_states(small_artifact, np.random.default_rng(4), per_region=60, n_other=1500)

@@ -1,0 +1,174 @@
+"""Back-to-back checks of the generated C law (issue 4): C against the bit-exact model, the
+index against a full scan, C against the float reference law (levels, feasibility of every du),
+a closed loop on the DT model, a corrupted table, and a sanitizer build."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from etcgen.codegen.law_c import law_sources
+from etcgen.codegen.law_model import LawModel
+from etcgen.codegen.law_runner import SANITIZE, build_runner, run_states
+from etcgen.codegen.law_tables import KIND_UPPER
+from etcgen.codegen.law_vectors import CATEGORIES
+from etcgen.codegen.render import write_files
+from etcgen.synthesis.artifact import ControllerArtifact
+from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, LawResult, ReferenceLaw
+from etcgen.verification.checks import Verifier
+from sil.cbuild import build_shared, load
+
+from .conftest import Emitted
+
+#: Uniform in-set states whose C level may differ from the reference's (share). The law is
+#: tightened by up to TIGHTENING_BUDGET_FRACTION of the target margin; a state that close to
+#: the boundary of its level set goes one level up. Measured on the small artifact: ~0.1 %.
+LEVEL_DIFF_SHARE = 0.005
+
+
+def _all(states: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    X = np.vstack([states[c] for c in CATEGORIES])
+    cat = np.concatenate([np.full(states[c].shape[0], i) for i, c in enumerate(CATEGORIES)])
+    return X, cat
+
+
+def _same(a: LawResult, b: LawResult) -> np.ndarray:
+    return (a.level == b.level) & (a.region == b.region) & (a.du == b.du)
+
+
+@pytest.fixture(scope="module", params=["fixed", "float"])
+def law(request: pytest.FixtureRequest) -> Emitted:
+    return request.getfixturevalue(f"{request.param}_law")
+
+
+def test_states_cover_every_category(states: dict[str, np.ndarray], fixed_law: Emitted) -> None:
+    X, cat = _all(states)
+    assert X.shape[0] >= 10000
+    res = fixed_law.c_law(X)
+    for i, c in enumerate(CATEGORIES):
+        assert (cat == i).sum() > 0, c
+    assert set(np.unique(res.level)) >= {BAD_INPUT, OUTSIDE, 0, 1, 2}
+    assert np.all(res.level[cat == CATEGORIES.index("nonfinite")] == BAD_INPUT)
+    assert np.all(res.level[cat == CATEGORIES.index("out_of_range")] == BAD_INPUT)
+    assert np.all(res.du[res.level < 0] == 0.0) and np.all(res.region[res.level < 0] == -1)
+
+
+def test_c_equals_bit_exact_model(law: Emitted, states: dict[str, np.ndarray]) -> None:
+    X, cat = _all(states)
+    c, m = law.c_law(X), law.model(X)
+    same = _same(c, m)
+    counts = {
+        name: f"{int(same[cat == i].sum())}/{int((cat == i).sum())}"
+        for i, name in enumerate(CATEGORIES)
+    }
+    assert same.all(), f"{law.numeric}: C == model per category {counts}"
+
+
+def test_cffi_constants(fixed_law: Emitted) -> None:
+    lib = fixed_law.lib
+    assert (lib.ETC_NXBAR, lib.ETC_OUTSIDE, lib.ETC_BAD_INPUT) == (5, OUTSIDE, BAD_INPUT)
+    du = fixed_law.ffi.new("float *", 1.0)
+    x = fixed_law.ffi.new("float[5]", [float("nan")] * 5)
+    assert lib.etc_law(x, du) == BAD_INPUT and du[0] == 0.0 and lib.etc_law_region() == -1
+    assert lib.etc_law(fixed_law.ffi.NULL, du) == BAD_INPUT
+
+
+def test_index_does_not_change_the_law(law: Emitted, states: dict[str, np.ndarray]) -> None:
+    X, _ = _all(states)
+    assert _same(law.model(X), LawModel(law.tables, full_scan=True)(X)).all()
+
+
+def _successor_ok(v: Verifier, X: np.ndarray, res: LawResult) -> np.ndarray:
+    """Sec. IV-A constraints at (x, du) and the successor in the level z-1 set (X^I for z <= 1),
+    for internal states X with C levels >= 0."""
+    ok = v.constraints_ok(X, res.du)
+    succ = v.aug.step(X, res.du)
+    nxt = v.law(v.to_si(succ)).level
+    in_target = np.where(res.level <= 1, v.in_xi(succ), (nxt >= 0) & (nxt <= res.level - 1))
+    return ok & in_target
+
+
+def test_against_the_reference_law(
+    law: Emitted, small_artifact: ControllerArtifact, states: dict[str, np.ndarray]
+) -> None:
+    X, cat = _all(states)
+    X = X.astype(np.float32).astype(np.float64)  # the states etc_law receives
+    c = law.c_law(X)
+    ref = ReferenceLaw(small_artifact)(X)
+    assert np.array_equal(c.level == BAD_INPUT, ref.level == BAD_INPUT)
+    inf = np.iinfo(np.intp).max
+    c_lev = np.where(c.level == OUTSIDE, inf, c.level)
+    r_lev = np.where(ref.level == OUTSIDE, inf, ref.level)
+    assert not np.any(c_lev < r_lev), "the C level is never below the reference's"
+    uni = (cat == CATEGORIES.index("uniform")) & (ref.level >= 0)
+    share = float(np.mean(c.level[uni] != ref.level[uni]))
+    assert share <= LEVEL_DIFF_SHARE, f"{law.numeric}: level differs on {share:.3%}"
+    v = Verifier(small_artifact)
+    got = c.level >= 0
+    sub = LawResult(c.du[got], c.level[got], c.region[got])
+    feasible = _successor_ok(v, v.aug.to_internal(X[got]), sub)
+    assert feasible.all(), f"{law.numeric}: {int((~feasible).sum())} infeasible C du"
+
+
+def test_closed_loop_reaches_xi(law: Emitted, small_artifact: ControllerArtifact) -> None:
+    """From uniform states of each level the C law on the DT model reaches X^I within the table
+    level + 1 steps, never leaves the covered set on the way and stays in X^I."""
+    v = Verifier(small_artifact)
+    rng = np.random.default_rng(5)
+    for z in range(1, small_artifact.n_levels + 1):
+        ks = small_artifact.regions_of_level(z)
+        X = np.vstack([v.sample_region(int(k), 6, rng) for k in ks])
+        lev = law.c_law(v.to_si(X)).level
+        X = X[lev == z]
+        assert X.shape[0] > 20
+        reached = np.full(X.shape[0], -1)
+        for step in range(z + 1 + 20):
+            res = law.c_law(v.to_si(X))
+            assert np.all(res.level >= 0), f"level {z}, step {step}: left the covered set"
+            inside = v.in_xi(X)
+            reached = np.where((reached < 0) & inside, step, reached)
+            assert not np.any((reached >= 0) & ~inside), f"level {z}: left X^I again"
+            X = v.aug.step(X, res.du)
+        assert np.all((reached >= 0) & (reached <= z + 1)), f"level {z}: {reached.max()} steps"
+
+
+def test_a_corrupted_table_entry_is_detected(
+    fixed_law: Emitted,
+    small_artifact: ControllerArtifact,
+    states: dict[str, np.ndarray],
+    tmp_path: Path,
+) -> None:
+    t = fixed_law.tables
+    assert t.fixed is not None
+    X = states["uniform"]
+    m = fixed_law.model(X)
+    i = int(np.flatnonzero(m.level == 1)[0])  # a state of level 1 and its region's rows
+    k = int(m.region[i])
+    refs = t.store.polytope_refs(False, k)
+    upper = refs[t.forms.kind[refs] == KIND_UPPER]
+    _, X32, Q = t.quant.quantize(X[i : i + 1])
+    V = fixed_law.model._values(upper, Q, X32)[0]
+    h = int(upper[np.argmin(V >> t.fixed.sh[upper])])  # the row that bounds du from above
+    C = t.fixed.C.copy()
+    C[h] -= max(1, abs(int(C[h])) // 4)
+    bad = dataclasses.replace(t, fixed=dataclasses.replace(t.fixed, C=C))
+    files, _ = law_sources(small_artifact, bad)
+    d = tmp_path / "corrupt"
+    write_files(d, files)
+    ffi, lib = load(d / "etc_controller.h", build_shared([d / "etc_law.c"], [d], "etc_law_bad"))
+    corrupted = Emitted("fixed", d, {}, bad, fixed_law.model, ffi, lib)
+    diff = ~_same(corrupted.c_law(X), m)
+    assert diff[i] and diff.sum() >= 1
+
+
+def test_sanitizer_build_runs_clean(
+    law: Emitted, states: dict[str, np.ndarray], tmp_path: Path
+) -> None:
+    exe = build_runner(law.dir, tmp_path / f"runner_{law.numeric}", SANITIZE)
+    X, _ = _all(states)
+    res, err = run_states(exe, X)
+    assert err == "", err[-2000:]
+    assert _same(res, law.model(X)).all()

@@ -1,0 +1,121 @@
+"""The tightening of the law's tables: every (x, du) the integer / float32 rows accept satisfies
+the artifact's float rows with slack >= STRICT_DELTA, within the synthesis target margin."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from etcgen.codegen.law_tables import (
+    KIND_LOWER,
+    KIND_STATE,
+    KIND_UPPER,
+    STRICT_DELTA,
+    LawTablesError,
+    build_tables,
+)
+from etcgen.synthesis.artifact import ControllerArtifact
+
+from .conftest import Emitted
+
+
+def _near_rows(
+    law: Emitted, n_rows: int, per_row: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """(hyperplane ids, SI states) with states in the input box within 1e-3 of each row's
+    hyperplane (state part), so that the rounding decides."""
+    t = law.tables
+    q = t.quant
+    rows = t.store.rows
+    hs = rng.choice(rows.shape[0], size=min(n_rows, rows.shape[0]), replace=False)
+    lo, hi = q.lo.astype(float), q.hi.astype(float)
+    ids, X = [], []
+    for h in hs:
+        g, a, b = rows[h, :5], rows[h, 5], rows[h, 6]
+        x = rng.uniform(lo, hi, size=(per_row, 5)) * q.scale  # internal
+        du = rng.uniform(-t.du_max, t.du_max, size=per_row) if t.forms.kind[h] else 0.0
+        gn = g @ g
+        if gn > 1e-12:  # onto the hyperplane, then +- up to 1e-3
+            off = (b - a * du - x @ g) / gn + rng.uniform(-1e-3, 1e-3, per_row) / np.sqrt(gn)
+            x = x + off[:, None] * g[None, :]
+        x = np.clip(x / q.scale, lo, hi)
+        ids.append(np.full(per_row, h))
+        X.append(x)
+    return np.concatenate(ids), np.vstack(X)
+
+
+@pytest.fixture(scope="module", params=["fixed", "float"])
+def law(request: pytest.FixtureRequest) -> Emitted:
+    return request.getfixturevalue(f"{request.param}_law")
+
+
+def test_accepted_points_satisfy_the_float_rows_strictly(law: Emitted) -> None:
+    t = law.tables
+    ids, X = _near_rows(law, 400, 50, np.random.default_rng(7))  # 50 states per row
+    _, X32, Q = t.quant.quantize(X)
+    vals = np.concatenate(
+        [
+            law.model._values(ids[i : i + 1], Q[i : i + 50], X32[i : i + 50])[:, 0]
+            for i in range(0, ids.size, 50)
+        ]
+    )
+    kind = t.forms.kind[ids]
+    if t.fixed is not None:
+        sh = t.fixed.sh[ids]
+        bound = np.where(kind == KIND_LOWER, -((-vals) >> sh), vals >> sh).astype(float)
+        bound = bound * 2.0**-t.du_exp
+        accepted_state = vals >= 0
+    else:
+        bound = vals.astype(float)
+        accepted_state = vals >= 0
+    rows = t.store.rows[ids]
+    xi = X32.astype(float) * t.quant.scale  # internal value of what the law received
+    gx = np.einsum("ij,ij->i", rows[:, :5], xi)
+    a, b = rows[:, 5], rows[:, 6]
+    st = kind == KIND_STATE
+    # state rows (and near-state rows, for any |du| <= du_max): slack >= delta where accepted
+    slack_state = b - gx - np.abs(a) * t.du_max
+    assert np.all(slack_state[st & accepted_state] >= STRICT_DELTA * (1 - 1e-6))
+    assert (st & accepted_state).sum() > 100 and (st & ~accepted_state).sum() > 100
+    # du rows: the computed bound itself satisfies the row with slack >= delta
+    du_rows = kind != KIND_STATE
+    slack_du = b - gx - a * bound
+    assert np.all(slack_du[du_rows] >= STRICT_DELTA * (1 - 1e-6))
+    assert np.all(np.isin(kind[du_rows], [KIND_UPPER, KIND_LOWER]))
+    # and the bound is not vacuous: within 2 tau / |a| (+ one du quantum) of the exact one
+    tau, ad = t.tightening[ids][du_rows], np.abs(a[du_rows])
+    quantum = 0.0  # the resolution of the stored constant and of the du quantum (fixed)
+    if t.fixed is not None:
+        quantum = 2.0 ** (t.fixed.k - t.fixed.s)[ids][du_rows] + 2.0**-t.du_exp
+    assert np.all(slack_du[du_rows] / ad <= 2 * tau / ad + quantum + 1e-9)
+
+
+def test_worst_tightening_within_the_target_margin(
+    law: Emitted, small_artifact: ControllerArtifact
+) -> None:
+    margin = small_artifact.meta["margins"]["target_margin"]
+    assert STRICT_DELTA < law.tables.worst_tightening <= margin
+    assert np.all(law.tables.tightening >= STRICT_DELTA)
+
+
+def test_errors_name_the_field(small_artifact: ControllerArtifact) -> None:
+    def variant(section: str, key: str, value: float) -> ControllerArtifact:
+        meta = {**small_artifact.meta, section: {**small_artifact.meta[section], key: value}}
+        return dataclasses.replace(small_artifact, meta=meta)
+
+    with pytest.raises(LawTablesError, match=r"meta\['margins'\]\['target_margin'\]"):
+        build_tables(variant("margins", "target_margin", 1e-6))
+    with pytest.raises(LawTablesError, match="zero_margin_fraction"):
+        build_tables(variant("law", "zero_margin_fraction", 0.3))
+
+
+def test_quantiser(fixed_law: Emitted, small_artifact: ControllerArtifact) -> None:
+    q = fixed_law.tables.quant
+    assert np.all(np.abs(q.qmax) < 2**28) and q.exp[1] == q.exp[4] and q.zero[1] == q.zero[4]
+    box = small_artifact.meta["input_box_si"]  # the float32 box lies inside the reference's
+    assert np.all(q.lo.astype(float) >= box["lo"]) and np.all(q.hi.astype(float) <= box["hi"])
+    assert q.trunc[1] == 0.0 and q.trunc[4] == 0.0  # theta, r >= 8 deg: exact quantisation
+    good, _, Q = q.quantize(np.array([[0.0, 50.0, 0.0, 0.0, 50.0], [np.nan, 50, 0, 0, 50]]))
+    assert good.tolist() == [True, False] and Q[0, 1] == Q[0, 4]
