@@ -8,10 +8,16 @@ per level z, a small union of EXACT pieces instead:
 
 1. Pairs (dynamics i, target piece T of level z-1) are pruned without LPs: the interval-
    arithmetic image of the bounding box of Dbar_i under the map must meet T's box.
-2. For the surviving pairs H = pre(i, T) (one Chebyshev LP each, exact polytope in R^6).
-3. Ranking (samples only rank, never prove): hit-and-run samples of every candidate H,
-   projected to xbar and outside the lower levels, form a pool; candidates are chosen
-   greedily by how many pool states they newly control, up to ``cap`` per level.
+2. For the surviving pairs H = pre(i, T ⊖ design.target_margin) (one Chebyshev LP each,
+   exact polytope in R^6; the margin keeps successors inside T despite rounding in the
+   generated code), computed as tasks on an executor (``etcgen.synthesis.tasks``).
+3. Ranking (samples only rank, never prove): a pool of states outside the lower levels,
+   namely hit-and-run samples of every candidate, resting states with offsets up to
+   REST_OFFSET_DEG and states of current-limited accelerate-brake moves from rest (both
+   weighted REST_WEIGHT). hits[k, p] is exact inside an outer box of candidate k (bound
+   propagation, no LP). Candidates are chosen by a lazy greedy cover of the pool, gain
+   divided by (1 + SWITCH_PENALTY x switches) to prefer plans with fewer dynamics switches,
+   up to ``cap`` per level, PROJ_BATCH at a time.
 4. Each chosen H is projected exactly (Fourier-Motzkin of du); its projection is kept. A
    projection is not covered by the lower levels and the kept ones: the pool state that
    selected it lies in it and outside them (a point witness, so no ``covers`` LPs).
