@@ -87,7 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _executor(args: argparse.Namespace) -> Any:
-    """A context manager yielding the executor of --jobs / --scheduler (None: inline)."""
+    """(context manager, is_dask): the context yields a ProcessPoolExecutor for --jobs > 1,
+    None for inline work, or a dask Client (whose ``get_executor()`` is used) for --scheduler."""
     import contextlib
     from concurrent.futures import ProcessPoolExecutor
 

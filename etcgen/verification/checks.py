@@ -157,7 +157,7 @@ class Verifier:
             X = np.vstack([self.sample_region(int(k), per, rng) for k in ks])
             _, lev = self.apply(X)
             X = X[lev == z]  # stratified by the law's level
-            bad_drop = viol = late = left = faster = 0
+            bad_drop = viol = left = faster = 0
             alive = np.ones(X.shape[0], dtype=bool)
             for step in range(z + STAY_STEPS):
                 du, lev = self.apply(X)
