@@ -33,11 +33,25 @@ def build_shared(sources: list[Path], include_dirs: list[Path], name: str) -> Pa
 INT_DEFINE = re.compile(r"\s*#\s*define\s+[A-Za-z_]\w*\s+-?\d+\s*$")
 
 
-def declarations(header: Path) -> str:
-    """The header's declarations for cffi: integer #defines kept (cffi knows them), every other
-    preprocessor line (guards, includes, float constants) removed."""
-    lines = header.read_text().splitlines()
-    return "\n".join(x for x in lines if INT_DEFINE.match(x) or not re.match(r"\s*#", x))
+LOCAL_INCLUDE = re.compile(r'\s*#\s*include\s+"([^"]+)"')
+
+
+def declarations(header: Path, _seen: set[Path] | None = None) -> str:
+    """The header's declarations for cffi: local ``#include "x.h"`` headers first (each once,
+    from the same folder), integer #defines kept (cffi knows them), every other preprocessor
+    line (guards, system includes, float constants) removed."""
+    seen = set() if _seen is None else _seen
+    seen.add(header.resolve())
+    out: list[str] = []
+    for line in header.read_text().splitlines():
+        inc = LOCAL_INCLUDE.match(line)
+        if inc:
+            dep = (header.parent / inc.group(1)).resolve()
+            if dep not in seen:
+                out.append(declarations(dep, seen))
+        elif INT_DEFINE.match(line) or not re.match(r"\s*#", line):
+            out.append(line)
+    return "\n".join(out)
 
 
 def load(header: Path, library: Path) -> tuple[cffi.FFI, Any]:

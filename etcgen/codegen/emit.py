@@ -21,6 +21,7 @@ from etcgen import __version__
 from etcgen.codegen.law_c import CTable, law_sources
 from etcgen.codegen.law_tables import STRICT_DELTA, LawTables, build_tables
 from etcgen.codegen.render import render, write_files
+from etcgen.codegen.step_c import step_sources
 from etcgen.codegen.ukf_c import ukf_sources
 from etcgen.config import ThrottleParams, params_from_dict
 from etcgen.synthesis.artifact import ControllerArtifact
@@ -99,8 +100,9 @@ def emit(
     """Write the source directory of ``art`` into ``out_dir``; returns the manifest."""
     p = _params(art, params)
     t = build_tables(art, numeric)
-    files, layout = law_sources(art, t)
+    files, layout = law_sources(art, t, with_step=True)
     files.update(ukf_sources(p))
+    files.update(step_sources(art, p))
     files["main.c"] = render(
         "main_example.c.j2",
         param_hash=art.meta["param_hash"],

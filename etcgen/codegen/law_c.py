@@ -142,9 +142,9 @@ def polytope_tables(t: LawTables) -> list[CTable]:
     """Row references (early-exit order), first row of each polytope, boxes."""
     s, ix = t.store, t.index
     return [
-        _unsigned("etc_ref", s.refs, "hyperplane of each stored row"),
-        _unsigned("etc_reg_first", s.reg_first, "rows of region k: first[k] .. first[k+1]-1"),
-        _unsigned("etc_xi_first", s.xi_first, "rows of X^I piece k (after the regions')"),
+        _unsigned("etc_own_first", s.own_first, "own hyperplanes of polytope k: first[k] .."),
+        _unsigned("etc_shared_first", s.shared_first, "shared rows of polytope k in etc_shared"),
+        _unsigned("etc_shared", s.shared_refs, "hyperplanes a polytope shares with earlier ones"),
         _unsigned("etc_reg_box", ix.region_box, "box of p per region", 2 * NP, "uint16_t"),
         _unsigned("etc_xi_box", ix.xi_box, "box of p per X^I piece", 2 * NP, "uint16_t"),
     ]
@@ -233,9 +233,14 @@ def _context(art: ControllerArtifact, t: LawTables, tables: list[CTable]) -> dic
     return ctx
 
 
-def law_sources(art: ControllerArtifact, t: LawTables) -> tuple[dict[str, str], list[CTable]]:
-    """({file name: text} of etc_controller.h, etc_law.h, etc_law.c; the table layout)."""
+def law_sources(
+    art: ControllerArtifact, t: LawTables, with_step: bool = False
+) -> tuple[dict[str, str], list[CTable]]:
+    """({file name: text} of etc_controller.h, etc_law.h, etc_law.c; the table layout).
+    ``with_step`` declares etc_ctx_t and etc_step in etc_controller.h (etc_step.c and the UKF
+    sources are then part of the directory)."""
     tables = law_layout(t)
     ctx = _context(art, t, tables)
+    ctx["with_step"] = with_step
     names = ("etc_controller.h", "etc_law.h", "etc_law.c")
     return {name: render(f"{name}.j2", **ctx) for name in names}, tables

@@ -103,11 +103,13 @@ NEAR_STATE_TIGHTENING = 5e-5
 #: The du quantum 2^-e_u is the finest with |du| <= du_max below 2^FLOAT_EXACT_BITS quanta, so
 #: the integer du converts to float32 exactly.
 FLOAT_EXACT_BITS = 24
+#: A du row may coarsen the du quantum by at most this many bits (2^-e_u stays ~1e-6 V).
+DU_EXP_DROP_MAX = 4
 #: Storage widths tried for the coefficient columns and the constant (bits).
 COEF_WIDTHS = (16, 24, 32)
 CONST_WIDTHS = (24, 32)
 #: The chosen widths keep the worst tightening below this fraction of the target margin.
-TIGHTENING_BUDGET_FRACTION = 0.5
+TIGHTENING_BUDGET_FRACTION = 0.9
 #: Per-row exponent used when a row has no state coefficient (a pure du bound).
 S_NO_COEF = 40
 #: |V| bound of the int64 accumulation (leaves a factor 2 of headroom to INT64_MAX).
@@ -224,6 +226,12 @@ class RowForms:
     weight: Array  # |a'|: row units per beta unit (|a| for du rows, 1 for state rows)
     extra: Array  # near-state tightening |a| du_max (row units), else 0
 
+    def take(self, perm: IntArray) -> RowForms:
+        """The forms of rows ``perm`` (in that order)."""
+        return RowForms(
+            self.kind[perm], self.h[perm], self.c[perm], self.weight[perm], self.extra[perm]
+        )
+
     @property
     def safe_dir(self) -> IntArray:
         """-1 where beta must be lowered to be conservative (state, upper), +1 (lower)."""
@@ -263,6 +271,22 @@ class FixedRows:
     sh: IntArray  # s - e_u for du rows, 0 for state rows
     s: IntArray
     tightening: Array  # tau per row (row units)
+    du_exp: int  # e_u: the du quantum 2^-e_u of these rows' bounds
+
+
+@dataclass(frozen=True)
+class RowRanges:
+    """Per row, the centre and half-width (q units, per column) of the q at which the C law can
+    evaluate it: the union of the boxes of the polytopes that use the row, since a polytope's
+    rows are tested only after its box test passed (``etc_box_ok``)."""
+
+    centre: Array  # (n, 5)
+    half: Array  # (n, 5)
+
+    @classmethod
+    def whole(cls, quant: Quantizer, n: int) -> RowRanges:
+        qmax = quant.qmax.astype(float)
+        return cls(np.zeros((n, qmax.size)), np.broadcast_to(qmax, (n, qmax.size)).copy())
 
 
 def _limit(bits: int) -> int:
@@ -280,41 +304,60 @@ def _row_exponents(w: Array, widths: tuple[int, ...]) -> IntArray:
 
 
 def encode_fixed(
-    forms: RowForms, quant: Quantizer, du_exp: int, widths: tuple[int, ...], c_width: int
+    forms: RowForms,
+    quant: Quantizer,
+    du_exp: int,
+    widths: tuple[int, ...],
+    c_width: int,
+    q_range: RowRanges | None = None,
 ) -> FixedRows | None:
     """Integer rows at the given storage widths, or None if a du row cannot be represented
-    (its exponent would fall below e_u). The tightening proof is in the module doc."""
+    (its exponent would fall more than DU_EXP_DROP_MAX below ``du_exp``). A du row whose
+    exponent s is below ``du_exp`` coarsens the common du quantum to 2^-min(s) instead. The
+    tightening proof is in the module doc. ``q_range``: where each row can be evaluated (default:
+    the whole input box)."""
     w = forms.h * np.ldexp(1.0, -quant.exp)[None, :]  # per LSB of q
     c0 = forms.c + w @ quant.zero.astype(float)  # constant of the centred q
     s = _row_exponents(w, widths)
-    if np.any((forms.kind != KIND_STATE) & (s < du_exp)):
-        return None
+    du = forms.kind != KIND_STATE
+    rng = q_range if q_range is not None else RowRanges.whole(quant, w.shape[0])
     for _ in range(64):
-        enc = _encode_at(forms, quant, w, c0, s, c_width)
+        enc = _encode_at(forms, quant, w, c0, s, c_width, rng)
         over = (_acc_bound(enc[0], enc[1], enc[2], quant.qmax) >= ACC_LIMIT) | (enc[2] > K_MAX)
         if not over.any():
             break
         s = np.where(over, s - 1, s)
-        if np.any((forms.kind != KIND_STATE) & (s < du_exp)):
-            return None
     else:  # pragma: no cover - the bound and k shrink by 2 per step
         raise LawTablesError("int64 accumulation bound or k <= K_MAX not reached")
+    e_u = min(du_exp, int(s[du].min())) if du.any() else du_exp
+    if e_u < du_exp - DU_EXP_DROP_MAX:
+        return None
     W, C, k, tau = enc
-    sh = np.where(forms.kind == KIND_STATE, 0, s - du_exp)
-    return FixedRows(widths, c_width, W, C, k, sh.astype(np.int64), s, tau)
+    sh = np.where(du, s - e_u, 0)
+    return FixedRows(widths, c_width, W, C, k, sh.astype(np.int64), s, tau, e_u)
 
 
 def _encode_at(
-    forms: RowForms, quant: Quantizer, w: Array, c0: Array, s: IntArray, c_width: int
+    forms: RowForms,
+    quant: Quantizer,
+    w: Array,
+    c0: Array,
+    s: IntArray,
+    c_width: int,
+    rng: RowRanges,
 ) -> tuple[IntArray, IntArray, IntArray, Array]:
-    """(W, C, k, tau) for the row exponents s."""
+    """(W, C, k, tau) for the row exponents s. The coefficient rounding delta = W 2^-s - w is
+    known exactly, so its value at the centre of the row's q range moves into the constant and
+    only delta (q - centre) over the range's half-width is a tightening."""
     p = np.ldexp(1.0, s)[:, None]
     W = np.rint(w * p)
-    d = np.abs(W / p - w)
+    delta = W / p - w
     qmax = quant.qmax.astype(float)
     mag = np.abs(c0) + np.abs(w) @ np.abs(quant.zero.astype(float)) + np.abs(w) @ qmax
-    E = np.abs(w) @ quant.trunc + d @ qmax + EPS64 * mag
+    mag = mag + np.abs(delta) @ qmax
+    E = np.abs(w) @ quant.trunc + np.sum(np.abs(delta) * rng.half, axis=1) + EPS64 * mag
     tau = forms.weight * E + STRICT_DELTA + forms.extra
+    c0 = c0 - np.sum(delta * rng.centre, axis=1)
     t = c0 + forms.safe_dir * (tau / forms.weight)
     t = t + forms.safe_dir * EPS64 * np.abs(t)  # the float64 rounding of t, to the safe side
     C, k = _constant(t, s, forms.safe_dir, c_width)
@@ -344,7 +387,13 @@ def _acc_bound(W: IntArray, C: IntArray, k: IntArray, qmax: IntArray) -> NDArray
     return b * (1 + 1e-12)
 
 
-def choose_fixed(forms: RowForms, quant: Quantizer, du_exp: int, budget: float) -> FixedRows:
+def choose_fixed(
+    forms: RowForms,
+    quant: Quantizer,
+    du_exp: int,
+    budget: float,
+    q_range: RowRanges | None = None,
+) -> FixedRows:
     """The narrowest storage (bytes per row) whose worst tightening stays within ``budget``;
     ties go to the smaller worst tightening. Falls back to all-32-bit storage."""
     best: tuple[int, float, FixedRows] | None = None
@@ -353,7 +402,7 @@ def choose_fixed(forms: RowForms, quant: Quantizer, du_exp: int, budget: float) 
             size = sum(widths) // 8 + cw // 8
             if best is not None and size > best[0]:
                 continue
-            enc = encode_fixed(forms, quant, du_exp, widths, cw)
+            enc = encode_fixed(forms, quant, du_exp, widths, cw, q_range)
             if enc is None or enc.tightening.size == 0:
                 worst = 0.0 if enc is not None else np.inf
             else:
@@ -363,7 +412,7 @@ def choose_fixed(forms: RowForms, quant: Quantizer, du_exp: int, budget: float) 
             if best is None or (size, worst) < (best[0], best[1]):
                 best = (size, worst, enc)
     if best is None:
-        enc = encode_fixed(forms, quant, du_exp, (32,) * NXB, 32)
+        enc = encode_fixed(forms, quant, du_exp, (32,) * NXB, 32, q_range)
         if enc is None:
             raise LawTablesError("a du row cannot be represented in 32-bit fixed point")
         return enc
@@ -423,10 +472,60 @@ class RowStore:
     refs: IntArray  # hyperplane index per stored row reference
     reg_first: IntArray  # (R + 1,) into refs
     xi_first: IntArray  # (P + 1,) into refs (after the regions')
+    #: (R + P + 1,) or empty: after ``own_blocks``, polytope k's own rows are the hyperplanes
+    #: own_first[k] .. own_first[k+1]-1 and lead its references; the rest are shared.
+    own_first: IntArray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def polytope_refs(self, xi: bool, k: int) -> IntArray:
         first = self.xi_first if xi else self.reg_first
         return self.refs[first[k] : first[k + 1]]
+
+    @property
+    def bounds(self) -> IntArray:
+        """(R + P + 1,): polytope k's references are refs[bounds[k] : bounds[k+1]]."""
+        return np.concatenate([self.reg_first, self.xi_first[1:]])
+
+    @property
+    def shared_refs(self) -> IntArray:
+        """The references that are not own rows (all of them before ``own_blocks``)."""
+        if self.own_first.size == 0:
+            return self.refs
+        b, o = self.bounds, self.own_first
+        keep = np.ones(self.refs.size, dtype=bool)
+        for k in range(b.size - 1):
+            keep[b[k] : b[k] + o[k + 1] - o[k]] = False
+        return self.refs[keep]
+
+    @property
+    def shared_first(self) -> IntArray:
+        """(R + P + 1,) into ``shared_refs``."""
+        return self.bounds - self.own_first
+
+
+def own_blocks(store: RowStore) -> tuple[RowStore, IntArray]:
+    """Renumber the hyperplanes so that the rows each polytope is the first to use (its own
+    rows) get consecutive numbers and lead its reference list (early-exit order kept within
+    the own and the shared part); the C law then stores only the shared references. Returns
+    the store and perm (new hyperplane j is old row perm[j])."""
+    b = store.bounds
+    seen = np.zeros(store.rows.shape[0], dtype=bool)
+    new_id = np.full(store.rows.shape[0], -1, dtype=np.int64)
+    own_first, parts, nxt = [0], [], 0
+    for k in range(b.size - 1):
+        hp = store.refs[b[k] : b[k + 1]]
+        own = ~seen[hp]
+        seen[hp[own]] = True
+        new_id[hp[own]] = np.arange(nxt, nxt + int(own.sum()))
+        nxt += int(own.sum())
+        own_first.append(nxt)
+        parts.append(np.concatenate([hp[own], hp[~own]]))
+    assert nxt == store.rows.shape[0], "every stored row belongs to some polytope"
+    perm = np.argsort(new_id, kind="stable")
+    refs = new_id[np.concatenate(parts)] if parts else store.refs
+    out = dataclasses.replace(
+        store, rows=store.rows[perm], refs=refs, own_first=np.array(own_first, dtype=np.int64)
+    )
+    return out, perm
 
 
 def row_store(art: ControllerArtifact) -> RowStore:
@@ -490,6 +589,7 @@ class LawTables:
     regions: int
     target_margin: float
     index: LawIndex
+    q_range: RowRanges  # where each row's fixed-point bound holds (its polytopes' boxes)
 
     @property
     def tightening(self) -> Array:
@@ -518,15 +618,39 @@ def du_exponent(du_max: float) -> int:
     return math.floor(math.log2(2**FLOAT_EXACT_BITS / du_max))
 
 
+def row_ranges(store: RowStore, index: LawIndex, quant: Quantizer) -> RowRanges:
+    """The q range of every hyperplane: the union over the polytopes that use it of the q
+    their (outward-rounded) box codes admit, clipped to the input box."""
+    from etcgen.codegen.law_index import BOX_OFFSET, BOX_SHIFT
+
+    boxes = np.concatenate([index.region_box, index.xi_box]).astype(np.int64)
+    boxes = boxes[:, np.argsort(index.box_perm), :][:, :NXB, :]  # p order; q = p[:NXB]
+    qmax = quant.qmax.astype(np.int64)
+    lo = np.maximum((boxes[:, :, 0] << BOX_SHIFT) - BOX_OFFSET, -qmax)
+    hi = np.minimum(((boxes[:, :, 1] + 1) << BOX_SHIFT) - 1 - BOX_OFFSET, qmax)
+    poly = np.repeat(np.arange(boxes.shape[0]), np.diff(store.bounds))
+    n = store.rows.shape[0]
+    rlo, rhi = np.tile(qmax, (n, 1)), np.tile(-qmax, (n, 1))
+    np.minimum.at(rlo, store.refs, lo[poly])
+    np.maximum.at(rhi, store.refs, hi[poly])
+    rlo, rhi = rlo.astype(float), rhi.astype(float)
+    return RowRanges(centre=np.floor((rlo + rhi) / 2), half=np.maximum(rhi - rlo, 0) / 2 + 1)
+
+
 def _rows(
-    art: ControllerArtifact, forms: RowForms, quant: Quantizer, numeric: str, e_u: int
+    art: ControllerArtifact,
+    forms: RowForms,
+    quant: Quantizer,
+    numeric: str,
+    e_u: int,
+    q_range: RowRanges | None = None,
 ) -> tuple[FixedRows | None, FloatRows | None]:
     """The encoded rows, checked against the synthesis target margin."""
     margin = float(art.meta["margins"]["target_margin"])
     fixed: FixedRows | None = None
     floats: FloatRows | None = None
     if numeric == "fixed":
-        fixed = choose_fixed(forms, quant, e_u, TIGHTENING_BUDGET_FRACTION * margin)
+        fixed = choose_fixed(forms, quant, e_u, TIGHTENING_BUDGET_FRACTION * margin, q_range)
         tau = fixed.tightening
     else:
         floats = encode_float(forms, quant)
@@ -578,9 +702,12 @@ def build_tables(art: ControllerArtifact, numeric: str = "fixed") -> LawTables:
     quant = quantizer(art)
     store = row_store(art)
     forms = row_forms(store.rows, quant.scale, du_max)
-    e_u = du_exponent(du_max)
-    fixed, floats = _rows(art, forms, quant, numeric, e_u)
     store, index = _index(art, quant, store, forms, du_max)
+    store, perm = own_blocks(store)
+    forms = forms.take(perm)
+    q_range = row_ranges(store, index, quant)
+    fixed, floats = _rows(art, forms, quant, numeric, du_exponent(du_max), q_range)
+    e_u = fixed.du_exp if fixed is not None else du_exponent(du_max)
     return LawTables(
         numeric=numeric,
         quant=quant,
@@ -601,4 +728,5 @@ def build_tables(art: ControllerArtifact, numeric: str = "fixed") -> LawTables:
         regions=art.n_regions,
         target_margin=float(m["margins"]["target_margin"]),
         index=index,
+        q_range=q_range,
     )

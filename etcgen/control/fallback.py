@@ -27,6 +27,16 @@ SPEED_LOOP_T = 0.01  # s, time constant of the speed loop (two samples)
 APPROACH_T = 0.02  # s, time constant of the final approach (linear zone of the braking curve)
 
 
+def fallback_deceleration(p: ThrottleParams) -> float:
+    """a_fb [rad/s^2]: what i_fb leaves after the largest spring torque and Coulomb friction."""
+    m, fr = p.motor, p.friction
+    i_fb = FALLBACK_CURRENT_SHARE * p.design.i_a_max_A
+    spring_max = max(
+        abs(p.spring_torque(p.travel.theta_min_deg)), abs(p.spring_torque(p.travel.theta_max_deg))
+    )
+    return max((m.K_t_Nm_per_A * i_fb - spring_max - fr.M_C_Nm) / m.J_kg_m2, 1.0)
+
+
 def fallback_voltage(
     p: ThrottleParams, omega_rad_s: float, theta_deg: float, r_deg: float, u_prev: float
 ) -> float:
@@ -34,10 +44,7 @@ def fallback_voltage(
     m, fr = p.motor, p.friction
     i_fb = FALLBACK_CURRENT_SHARE * p.design.i_a_max_A
     w_fb = FALLBACK_SPEED_SHARE * p.design.omega_max_rad_s
-    spring_max = max(
-        abs(p.spring_torque(p.travel.theta_min_deg)), abs(p.spring_torque(p.travel.theta_max_deg))
-    )
-    a_fb = max((m.K_t_Nm_per_A * i_fb - spring_max - fr.M_C_Nm) / m.J_kg_m2, 1.0)
+    a_fb = fallback_deceleration(p)
     e = (r_deg - theta_deg) / p.deg_per_motor_rad  # motor rad
     w_star = math.copysign(min(w_fb, math.sqrt(2.0 * a_fb * abs(e)), abs(e) / APPROACH_T), e)
     friction = fr.M_C_Nm * (math.copysign(1.0, w_star) if w_star != 0.0 else 0.0)

@@ -22,14 +22,19 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.config import ThrottleParams
+from etcgen.codegen.law_model import LawModel
+from etcgen.codegen.law_tables import build_tables
+from etcgen.config import ThrottleParams, params_from_dict
 from etcgen.control.fallback import fallback_voltage
 from etcgen.control.prefilter import Prefilter
 from etcgen.estimation.ukf import ThrottleUKF
+from etcgen.synthesis.artifact import ControllerArtifact
+from etcgen.synthesis.law import ReferenceLaw
 
 Array = NDArray[np.float64]
 #: A law maps xbar (SI + degrees) to (du_volt, status): status >= 0 the level used, else
@@ -68,7 +73,10 @@ class ControlStep:
         self.xbar = np.zeros(5)
 
     def init(self, theta_meas_deg: float) -> None:
-        """r_f = theta_meas, u_prev = 0, the filter at rest with P0."""
+        """r_f = theta_meas, u_prev = 0, the filter at rest with P0 (an invalid theta_meas:
+        the lower stop of the travel)."""
+        if not self._valid(theta_meas_deg):
+            theta_meas_deg = self.p.travel.theta_min_deg
         self.ukf.init(theta_meas_deg, 0.0)
         self.prefilter.reset(theta_meas_deg)
         self.u_law = self.u_total = 0.0
@@ -111,3 +119,31 @@ class ControlStep:
         self.u_total = u
         self.ukf.predict(u)
         return u
+
+
+class ArtifactLaw:
+    """The law of an artifact as a ``Law``: the bit-exact model of the generated C law
+    (``numeric`` "fixed" or "float"), or the float reference law with ``numeric=None``.
+    ``region`` is the region of the last call (-1 if none), as ``etc_law_region()``."""
+
+    def __init__(self, art: ControllerArtifact, numeric: str | None = "fixed") -> None:
+        if numeric is None:
+            self._law: Callable[[Array], Any] = ReferenceLaw(art)
+        else:
+            self._law = LawModel(build_tables(art, numeric))
+        self.region = -1
+
+    def __call__(self, xbar: Array) -> tuple[float, int]:
+        r = self._law(np.asarray(xbar, dtype=float)[None, :])
+        self.region = int(r.region[0])
+        return float(r.du[0]), int(r.level[0])
+
+
+def artifact_step(
+    art: ControllerArtifact, numeric: str | None = "fixed", params: ThrottleParams | None = None
+) -> ControlStep:
+    """The Python etc_step of an artifact (its parameters unless ``params``), calling the
+    bit-exact model of the generated C law by default."""
+    p = params_from_dict(art.meta["params"]) if params is None else params
+    box = art.meta["input_box_si"]
+    return ControlStep(p, ArtifactLaw(art, numeric), np.array(box["lo"]), np.array(box["hi"]))

@@ -63,6 +63,8 @@ class ThrottleUKF:
         self.R = params.sensor.quantum_deg**2 / 12.0 + params.sensor.noise_std_deg**2
         self.volt_per_Nm = params.volt_per_Nm  # m_L acts as this voltage offset per N m
         self.cholesky_resets = 0
+        #: DT dynamics of each sigma point at the last prediction (diagnostics: where F switches)
+        self.last_dynamics = np.full(2 * self.n + 1, -1, dtype=np.int64)
         self.z = np.zeros(self.n)
         self.P = self.P0.copy()
         self.u_prev = 0.0
@@ -108,7 +110,8 @@ class ThrottleUKF:
         m_L = X[:, 3] if self.n == 4 else np.zeros(len(X))
         offset = m_L * self.volt_per_Nm  # m_L acts as a voltage offset (eqs. 3, 8)
         x4 = np.column_stack([X[:, :3], self.u_prev - offset])
-        xn, _ = self.model.step_batch(x4, u - offset)
+        xn, dyn = self.model.step_batch(x4, u - offset)
+        self.last_dynamics = np.asarray(dyn, dtype=np.int64)
         out = np.column_stack([xn[:, :3], m_L]) if self.n == 4 else xn[:, :3]
         return out * self.scale
 

@@ -56,7 +56,7 @@ def test_manifest_matches_files_and_artifact(
     assert m["table_bytes"] == sum(m["tables"].values())
     assert m["tightening"]["worst"] <= small_artifact.meta["margins"]["target_margin"]
     text = footprint_text(m)
-    assert str(m["table_bytes"]) in text and "etc_ref" in text
+    assert str(m["table_bytes"]) in text and "etc_shared" in text
 
 
 def test_headers_name_version_hash_and_summary(
@@ -71,7 +71,12 @@ def test_headers_name_version_hash_and_summary(
     h = (law.dir / "etc_controller.h").read_text()
     assert "int32_t etc_law(const float xbar[ETC_NXBAR], float *du_volt);" in h
     assert "int32_t etc_law_region(void);" in h
-    assert "etc_step" in h and not re.search(r"\betc_step\s*\(", h)  # reserved, not declared
+    for decl in (
+        "size_t etc_ctx_size(void);",
+        "void etc_init(etc_ctx_t *ctx, float theta_meas_deg);",
+        "int32_t etc_step(etc_ctx_t *ctx, float theta_meas_deg, float ref_deg, float *u_volt);",
+    ):
+        assert decl in h, decl
 
 
 def test_public_names_carry_the_prefix(law: Emitted) -> None:
@@ -113,6 +118,26 @@ def test_cortex_m4_build(law: Emitted, tmp_path: Path) -> None:
     ).stdout
     text, data, bss = map(int, size.splitlines()[1].split()[:3])
     assert text > law.manifest["table_bytes"] and data + bss <= 16  # tables const, one int32
+
+
+#: cppcheck's checks on the emitted sources (issue 4: no warnings); --error-exitcode makes any
+#: finding fail the run.
+CPPCHECK = [
+    "cppcheck",
+    "--enable=warning,style,performance,portability",
+    "--std=c99",
+    "--error-exitcode=1",
+    "-q",
+]
+
+
+def test_cppcheck_finds_nothing(law: Emitted) -> None:
+    if shutil.which("cppcheck") is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("cppcheck missing in CI (scripts/install.sh installs it)")
+        pytest.skip("cppcheck not installed (run scripts/install.sh)")
+    res = subprocess.run([*CPPCHECK, str(law.dir)], capture_output=True, text=True)
+    assert res.returncode == 0 and res.stderr.strip() == "", res.stderr
 
 
 def test_emit_errors(small_artifact: ControllerArtifact, tmp_path: Path) -> None:

@@ -34,7 +34,12 @@ def _near_rows(
     ids, X = [], []
     for h in hs:
         g, a, b = rows[h, :5], rows[h, 5], rows[h, 6]
-        x = rng.uniform(lo, hi, size=(per_row, 5)) * q.scale  # internal
+        r_lo, r_hi = lo, hi
+        if t.fixed is not None:  # where the C law evaluates the row (its polytopes' boxes)
+            c, half = t.q_range.centre[h], t.q_range.half[h]
+            r_lo = np.maximum(np.ldexp(c - half + q.zero, -q.exp), lo)
+            r_hi = np.minimum(np.ldexp(c + half + q.zero, -q.exp), hi)
+        x = rng.uniform(r_lo, r_hi, size=(per_row, 5)) * q.scale  # internal
         du = rng.uniform(-t.du_max, t.du_max, size=per_row) if t.forms.kind[h] else 0.0
         gn = g @ g
         if gn > 1e-12:  # onto the hyperplane, then +- up to 1e-3
@@ -55,6 +60,10 @@ def test_accepted_points_satisfy_the_float_rows_strictly(law: Emitted) -> None:
     t = law.tables
     ids, X = _near_rows(law, 400, 50, np.random.default_rng(7))  # 50 states per row
     _, X32, Q = t.quant.quantize(X)
+    # the bound holds where the C law evaluates a row: inside the boxes of its polytopes
+    rng = t.q_range
+    inside = np.all(np.abs(Q - rng.centre[ids]) <= rng.half[ids], axis=1)
+    inside = inside | (t.fixed is None)  # the float rows are bounded over the whole input box
     vals = np.concatenate(
         [
             law.model._values(ids[i : i + 1], Q[i : i + 50], X32[i : i + 50])[:, 0]
@@ -77,19 +86,21 @@ def test_accepted_points_satisfy_the_float_rows_strictly(law: Emitted) -> None:
     st = kind == KIND_STATE
     # state rows (and near-state rows, for any |du| <= du_max): slack >= delta where accepted
     slack_state = b - gx - np.abs(a) * t.du_max
-    assert np.all(slack_state[st & accepted_state] >= STRICT_DELTA * (1 - 1e-6))
-    assert (st & accepted_state).sum() > 100 and (st & ~accepted_state).sum() > 100
+    assert np.all(slack_state[st & accepted_state & inside] >= STRICT_DELTA * (1 - 1e-6))
+    assert (st & accepted_state & inside).sum() > 100 and (st & ~accepted_state).sum() > 100
     # du rows: the computed bound itself satisfies the row with slack >= delta
     du_rows = kind != KIND_STATE
     slack_du = b - gx - a * bound
-    assert np.all(slack_du[du_rows] >= STRICT_DELTA * (1 - 1e-6))
+    assert np.all(slack_du[du_rows & inside] >= STRICT_DELTA * (1 - 1e-6))
+    assert (du_rows & inside).sum() > 1000
     assert np.all(np.isin(kind[du_rows], [KIND_UPPER, KIND_LOWER]))
     # and the bound is not vacuous: within 2 tau / |a| (+ one du quantum) of the exact one
-    tau, ad = t.tightening[ids][du_rows], np.abs(a[du_rows])
+    m = du_rows & inside
+    tau, ad = t.tightening[ids][m], np.abs(a[m])
     quantum = 0.0  # the resolution of the stored constant and of the du quantum (fixed)
     if t.fixed is not None:
-        quantum = 2.0 ** (t.fixed.k - t.fixed.s)[ids][du_rows] + 2.0**-t.du_exp
-    assert np.all(slack_du[du_rows] / ad <= 2 * tau / ad + quantum + 1e-9)
+        quantum = 2.0 ** (t.fixed.k - t.fixed.s)[ids][m] + 2.0**-t.du_exp
+    assert np.all(slack_du[m] / ad <= 2 * tau / ad + quantum + 1e-9)
 
 
 def test_worst_tightening_within_the_target_margin(

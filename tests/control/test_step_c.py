@@ -1,0 +1,132 @@
+"""The generated etc_step (C, float32, via cffi) against the Python reference step (float64 UKF,
+bit-exact model of the C law) on replayed sequences, and its behaviour on bad input.
+
+Replay: theta_meas and r are recorded from closed-loop runs of the Python step on the CT plant
+(quantised sensor) and fed open loop to both, so that the discontinuous law cannot make two
+closed loops drift apart. Steps where the two take a different branch of a discontinuity (the
+law's region or status, or the DT dynamics of a UKF sigma point) are counted as events; the
+estimates then re-converge within ``SETTLE_STEPS``. Everywhere else the issue's tolerances hold.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from etcgen.codegen.emit import emit
+from etcgen.control.step import ControlStep, artifact_step
+from etcgen.synthesis.artifact import ControllerArtifact
+from sil.cstep import CStep
+from sil.harness import run
+from sil.scenarios import SCENARIOS
+
+TOL_THETA_DEG, TOL_OMEGA, TOL_U = 1e-3, 1e-2, 1e-3
+SETTLE_STEPS = 10  # 50 ms after a discontinuity event
+MAX_EVENT_SHARE = 0.02
+
+
+class _Closed:
+    """A ControlStep as the harness's Controller (returns the voltage only)."""
+
+    def __init__(self, step: ControlStep) -> None:
+        self.s = step
+
+    def init(self, theta_meas_deg: float) -> None:
+        self.s.init(theta_meas_deg)
+
+    def step(self, theta_meas_deg: float, ref_deg: float) -> float:
+        return self.s.step(theta_meas_deg, ref_deg).u_volt
+
+
+@pytest.fixture(scope="module")
+def src_dir(default_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("etc_step")
+    emit(default_artifact, d)
+    return d
+
+
+def _c_step(art: ControllerArtifact, d: Path) -> CStep:
+    return CStep(d, float(art.meta["params"]["design"]["m_f_scale"]))
+
+
+@pytest.mark.parametrize("scenario", ["stairs15", "step1_through_lh", "ramp_through_lh"])
+def test_c_step_equals_python_on_replay(
+    default_artifact: ControllerArtifact, src_dir: Path, scenario: str
+) -> None:
+    rec = run(
+        _Closed(artifact_step(default_artifact)),
+        SCENARIOS[scenario],
+        artifact_step(default_artifact).p,
+    )
+    py, c = artifact_step(default_artifact), _c_step(default_artifact, src_dir)
+    py.init(float(rec.theta_meas[0]))
+    c.init(float(rec.theta_meas[0]))
+    events, since_event, worst = 0, SETTLE_STEPS + 1, np.zeros(3)
+    for k in range(len(rec.r)):
+        res = py.step(float(rec.theta_meas[k]), float(rec.r[k]))
+        u_c = c.step(float(rec.theta_meas[k]), float(rec.r[k]))
+        branch_differs = (
+            py.law.region != c.region  # type: ignore[attr-defined]
+            or res.status != c.status
+            or list(py.ukf.last_dynamics) != list(c.ctx.ukf.dynamics)
+        )
+        if branch_differs:
+            events, since_event = events + 1, 0
+            continue
+        since_event += 1
+        if since_event <= SETTLE_STEPS:
+            continue
+        d_omega, d_theta = np.abs(py.ukf.x_si[:2] - c.estimate[:2])
+        worst = np.maximum(worst, [d_theta, d_omega, abs(res.u_volt - u_c)])
+        assert d_theta <= TOL_THETA_DEG and d_omega <= TOL_OMEGA, (k, d_theta, d_omega)
+        assert abs(res.u_volt - u_c) <= TOL_U, (k, res.u_volt, u_c)
+    assert events <= MAX_EVENT_SHARE * len(rec.r), events
+    print(f"{scenario}: {len(rec.r)} steps, {events} events, worst dtheta/domega/du {worst}")
+
+
+def _limits_ok(art: ControllerArtifact, u: float, u_before: float) -> bool:
+    lim = art.meta["params"]["limits"]
+    return (
+        math.isfinite(u)
+        and abs(u) <= lim["u_max_V"] + 1e-6
+        and abs(u - u_before) <= lim["du_max_V"] + 1e-6
+    )
+
+
+@pytest.mark.parametrize(
+    "bad", [math.nan, math.inf, -math.inf, -90.0, 400.0], ids=["nan", "inf", "-inf", "-90", "400"]
+)
+def test_c_step_bad_input(default_artifact: ControllerArtifact, src_dir: Path, bad: float) -> None:
+    c = _c_step(default_artifact, src_dir)
+    c.init(40.0)
+    u = 0.0
+    for _ in range(20):
+        u = c.step(40.0, 40.0)
+    before = c.estimate
+    for meas, ref in ((bad, 40.0), (40.0, bad)):
+        u_next = c.step(meas, ref)
+        assert c.status == -2 and c.ctx.accepted == 0  # ETC_BAD_INPUT
+        assert _limits_ok(default_artifact, u_next, u)
+        assert np.all(np.isfinite(c.estimate)) and abs(c.estimate[1] - before[1]) < 0.05
+        u = u_next
+    assert c.ctx.r_f == pytest.approx(40.0, abs=1e-4)  # the prefilter kept its state
+
+
+def test_c_step_stuck_sensor_and_garbage(
+    default_artifact: ControllerArtifact, src_dir: Path
+) -> None:
+    rng = np.random.default_rng(3)
+    c = _c_step(default_artifact, src_dir)
+    c.init(50.0)
+    u = 0.0
+    meas = [50.0] * 50 + list(rng.uniform(-500, 500, 100)) + [math.nan, 50.0] * 20
+    for k, m in enumerate(meas):
+        u_next = c.step(float(m), 55.0 if k > 10 else 50.0)
+        assert _limits_ok(default_artifact, u_next, u), k
+        u = u_next
+    P = np.array([c.ctx.ukf.P[i] for i in range(len(c.ctx.ukf.P))])
+    assert np.all(np.isfinite(c.estimate)) and np.all(np.isfinite(P))
+    assert c.ctx_size == c.ffi.sizeof("etc_ctx_t")
