@@ -36,12 +36,14 @@ from etcgen.codegen.law_runner import build_runner, run_states, time_states
 from etcgen.codegen.law_tables import build_tables
 from etcgen.codegen.law_vectors import CATEGORIES, law_states
 from etcgen.codegen.mcu import check, check_text, load_profiles
+from etcgen.config import load_params
 from etcgen.synthesis.artifact import ControllerArtifact, load
+from etcgen.synthesis.controller import DEFAULT_CACHE, cache_path
 from etcgen.synthesis.law import OUTSIDE, LawResult, ReferenceLaw
 from etcgen.verification.checks import Verifier
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT = ROOT / "build" / "controllers" / "controller-187c3a012278fa77.npz"
+DEFAULT = cache_path(load_params(), ROOT / DEFAULT_CACHE)  # etcgen synth / emit put it there
 ARM = ["-mcpu=cortex-m4", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-mthumb"]
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-ffp-contract=off"]
 PAPER_KB, PAPER_MS = 970, 0.4

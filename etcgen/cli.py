@@ -26,6 +26,14 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="machine-readable summary on stdout")
 
 
+def _synthesis_options(parser: argparse.ArgumentParser) -> None:
+    """The options of a command that runs or reuses the synthesis of its --config."""
+    parser.add_argument("--cache", metavar="DIR", default=str(DEFAULT_CACHE), help="artifact cache")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes of the synthesis")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="etcgen", description=__doc__)
     ap.add_argument("--version", action="version", version=f"etcgen {__version__}")
@@ -65,10 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--controller", metavar="FILE", default=None, help="artifact (default: synth)")
     e.add_argument("--out", metavar="DIR", default="build/etc_sources", help="source directory")
     e.add_argument("--numeric", choices=("fixed", "float"), default="fixed")
-    e.add_argument("--cache", metavar="DIR", default=str(DEFAULT_CACHE), help="artifact cache")
-    e.add_argument("--jobs", type=int, default=2, help="worker processes of the synthesis")
-    e.add_argument("--scheduler", metavar="ADDRESS", default=None, help=argparse.SUPPRESS)
-    e.add_argument("--quiet", action="store_true", help="no progress bars")
+    _synthesis_options(e)
     e.set_defaults(func=cmd_emit)
 
     c = sub.add_parser("check", help="flash, RAM and time budget of emitted sources on an MCU")
@@ -83,6 +88,35 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("--opt", choices=("-Os", "-O2"), default="-Os")
     c.set_defaults(func=cmd_check)
+
+    b = sub.add_parser("sil", help="SIL bench: the paper's experiments in closed loop (Sec. V)")
+    _common(b)
+    b.add_argument("--scenario", default="all", help="scenario name (sil/scenarios.py) or all")
+    b.add_argument("--controller", choices=("tom", "pid", "both"), default="both")
+    b.add_argument("--artifact", metavar="FILE", default=None, help="artifact (default: synth)")
+    b.add_argument("--plant-config", metavar="FILE", default=None, help="simulated plant's file")
+    b.add_argument("--prefilter", metavar="ALPHA|off", default=None, help="override the prefilter")
+    b.add_argument("--plot", metavar="DIR", default=None, help="one PNG per scenario")
+    b.add_argument(
+        "--robust", type=int, default=0, metavar="N", help="N seeded plant draws with load steps"
+    )
+    _synthesis_options(b)
+    b.set_defaults(func=cmd_sil)
+
+    f = sub.add_parser("pil", help="firmware-in-the-loop: the Cortex-M4F image under QEMU")
+    _common(f)
+    f.add_argument("--scenario", default="step1_through_lh", help="scenario name or all")
+    f.add_argument("--controller", choices=("tom", "pid", "both"), default="tom")
+    f.add_argument("--artifact", metavar="FILE", default=None, help="artifact (default: synth)")
+    f.add_argument("--out", metavar="DIR", default="build/pil", help="firmware build directory")
+    f.add_argument(
+        "--instructions-out",
+        metavar="FILE",
+        default="build/pil/instructions.json",
+        help="worst instructions per step, for etcgen check --instructions FILE",
+    )
+    _synthesis_options(f)
+    f.set_defaults(func=cmd_pil)
     return ap
 
 
@@ -190,7 +224,13 @@ def cmd_emit(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
             art, path, reused = cached_synthesis(
                 p, args.cache, executor, Progress(not (args.quiet or args.json))
             )
-    manifest = emit(art, Path(args.out), numeric=args.numeric)
+    # the config's estimator, prefilter and sensor sections go into etc_step (with --controller
+    # only when --config is given: the artifact's own parameters otherwise)
+    step_params = p if (args.config or not args.controller) else None
+    try:
+        manifest = emit(art, Path(args.out), numeric=args.numeric, params=step_params)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
     out = {"out": args.out, "controller": str(path), "reused_controller": reused, **manifest}
     if not args.json:
         print(f"wrote {args.out} from {path} ({'cached' if reused else 'synthesised'})")
@@ -210,6 +250,111 @@ def _instructions(arg: str | None) -> int | None:
         return int(json.loads(path.read_text())["worst_instructions"])
     except (ValueError, KeyError, TypeError) as exc:
         raise ConfigError(f"--instructions {arg}: no integer 'worst_instructions' ({exc})") from exc
+
+
+def _prefilter(p: ThrottleParams, arg: str | None) -> ThrottleParams:
+    if arg is None:
+        return p
+    if arg == "off":
+        return p.replace("prefilter", enabled=False)
+    try:
+        alpha = float(arg)
+    except ValueError as exc:
+        raise ConfigError(f"--prefilter {arg!r}: a pole alpha in [0, 1) or off") from exc
+    return p.replace("prefilter", enabled=True, alpha=alpha)
+
+
+def _artifact(args: argparse.Namespace, p: ThrottleParams) -> Any:
+    from etcgen.synthesis.artifact import load
+    from etcgen.synthesis.controller import cached_synthesis
+    from etcgen.synthesis.progress import Progress
+
+    if args.artifact:
+        path = Path(args.artifact)
+        if not path.exists():
+            raise ConfigError(f"--artifact {path}: no such file")
+        return load(path)
+    ctx, is_dask = _executor(args)
+    with ctx as ex:
+        executor = ex.get_executor() if is_dask else ex
+        art, _, _ = cached_synthesis(
+            p, args.cache, executor, Progress(not (args.quiet or args.json))
+        )
+    return art
+
+
+def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
+    from sil.bench import bench_table, run_bench
+    from sil.scenarios import select
+
+    try:
+        scenarios = select(args.scenario)
+    except KeyError as exc:
+        raise ConfigError(f"--scenario: {exc.args[0]}") from exc
+    p = _prefilter(p, args.prefilter)
+    plant = load_params(args.plant_config) if args.plant_config else None
+    names = ["tom", "pid"] if args.controller == "both" else [args.controller]
+    art = _artifact(args, p) if "tom" in names else None
+    if args.robust < 0:
+        raise ConfigError(f"--robust {args.robust}: a number of draws >= 0")
+    if args.robust:
+        from sil.bench import run_robust
+
+        rob = run_robust(args.robust, names, p, art)
+        if not args.json:
+            for name, w in rob["worst"].items():
+                print(
+                    f"{name}: {args.robust} plants, worst settling "
+                    f"{w['worst_settling_ms']:.1f} ms, "
+                    f"overshoot {w['worst_overshoot_deg']:.3f} deg, current excess "
+                    f"{100 * w['current_excess']:+.1f} %, speed excess "
+                    f"{100 * w['speed_excess']:+.1f} %, fallback samples {w['fallback_samples']}"
+                )
+        return rob
+    try:
+        results = run_bench(scenarios, names, p, art, plant)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
+    if args.plot:
+        from sil.bench_plots import plot_scenario
+
+        for sc in scenarios:
+            plot_scenario([r for r in results if r.scenario == sc.name], Path(args.plot))
+    if not args.json:
+        print(bench_table(results))
+    return {"results": [r.summary() for r in results]}
+
+
+def cmd_pil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
+    from sil.bench import sources_for
+    from sil.pil import run_pil, tools_available
+    from sil.scenarios import select
+
+    if not tools_available():
+        raise ConfigError("arm-none-eabi-gcc / qemu-system-arm missing: run scripts/install.sh")
+    try:
+        scenarios = select(args.scenario)
+    except KeyError as exc:
+        raise ConfigError(f"--scenario: {exc.args[0]}") from exc
+    names = ["tom", "pid"] if args.controller == "both" else [args.controller]
+    src = sources_for(_artifact(args, p), p) if "tom" in names else None
+    out = run_pil(scenarios, names, p, src, Path(args.out))
+    ins_file = Path(args.instructions_out)
+    ins_file.parent.mkdir(parents=True, exist_ok=True)
+    worst = out["worst_instructions"].get("tom", max(out["worst_instructions"].values()))
+    ins_file.write_text(json.dumps({"worst_instructions": worst, **out}, indent=1) + "\n")
+    if not args.json:
+        for r in out["runs"]:
+            settle = max((s["settling_s"] for s in r["steps"]), default=0.0)
+            print(
+                f"{r['scenario']:<18} {r['controller']:<4} worst settling {1e3 * settle:5.1f} ms, "
+                f"instructions per step median {r['instructions_median']:.0f}, "
+                f"worst {r['instructions_worst']}"
+            )
+        for mcu, by in out["worst_ms_at_mcu"].items():
+            print(f"  {mcu}: " + ", ".join(f"{n} {ms:.3f} ms" for n, ms in by.items()))
+        print(f"wrote {ins_file} (etcgen check --instructions {ins_file})")
+    return out
 
 
 def cmd_check(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:

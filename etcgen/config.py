@@ -149,6 +149,7 @@ class Ukf:
     model_error_deg: float = _num(0.0, 10.0, "deg")
     model_error_deg_per_rad_s: float = _num(0.0, 1.0, "deg per rad/s")
     gate_sigma: float = _num(1.0, 100.0, "standard deviations")
+    switch_subdivisions: int = _num(1, 8, "sub-intervals per sample")
 
 
 SECTIONS: dict[str, type] = {
@@ -164,6 +165,16 @@ SECTIONS: dict[str, type] = {
     "design": Design,
     "ukf": Ukf,
 }
+
+
+#: The sections the synthesis (model, augmented system, sets) reads; the law depends on no other.
+SYNTHESIS_SECTIONS = ("sampling", "motor", "friction", "spring", "travel", "limits", "design")
+
+
+def _hash(params: dict[str, Any], options: dict[str, Any]) -> str:
+    payload = {"params": params, "etcgen": __version__, "options": options}
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -284,9 +295,17 @@ class ThrottleParams:
 
     def hash(self, **options: Any) -> str:
         """Stable hash of parameters + etcgen version + options; keys every derived artifact."""
-        payload = {"params": self.to_dict(), "etcgen": __version__, "options": options}
-        text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+        return _hash(self.to_dict(), options)
+
+    def synthesis_dict(self) -> dict[str, dict[str, Any]]:
+        """The sections the synthesis reads (``SYNTHESIS_SECTIONS``)."""
+        d = self.to_dict()
+        return {name: d[name] for name in SYNTHESIS_SECTIONS}
+
+    def synthesis_hash(self, **options: Any) -> str:
+        """Hash of the synthesis sections only: it keys the controller cache, so that retuning
+        the estimator, the prefilter or the sensor range does not synthesise the law again."""
+        return _hash(self.synthesis_dict(), options)
 
     def replace(self, section: str, **values: Any) -> ThrottleParams:
         """A copy with some fields of one section changed, validated again."""

@@ -47,8 +47,10 @@ def run(
     plant_params: ThrottleParams | None = None,
     sensor: AngleSensor | None = None,
     m_L_Nm: float = 0.0,
+    load_from_s: float = 0.0,
 ) -> Record:
-    """Run ``scenario``; the plant may have other parameters than the design (robustness)."""
+    """Run ``scenario``; the plant may have other parameters than the design (robustness). The
+    load torque ``m_L_Nm`` acts from ``load_from_s`` on (a load step; 0: from the start)."""
     pp = params if plant_params is None else plant_params
     r = scenario.reference(params.T)
     plant = ThrottlePlant(pp)
@@ -64,7 +66,7 @@ def run(
         rec["th"].append(plant.theta_deg)
         rec["meas"].append(meas)
         rec["w"].append(plant.omega_rad_s)
-        tr = plant.step(u, m_L=m_L_Nm)
+        tr = plant.step(u, m_L=m_L_Nm if k * params.T >= load_from_s else 0.0)
         rec["u"].append(u)
         rec["imax"].append(tr.max_abs_current_A)
         rec["wmax"].append(tr.max_abs_omega_rad_s)

@@ -8,6 +8,7 @@ SysTick then ticks once per 40 instructions) with the UART on stdin/stdout, and 
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import select
 import shutil
@@ -15,6 +16,9 @@ import struct
 import subprocess
 from pathlib import Path
 from types import TracebackType
+from typing import Any
+
+import numpy as np
 
 from etcgen.codegen.render import render, write_files
 from etcgen.codegen.ukf_c import ukf_sources
@@ -47,15 +51,22 @@ def pid_params_source(p: ThrottleParams) -> str:
     )
 
 
-def build_firmware(p: ThrottleParams, out_dir: Path) -> Path:
-    """The PIL ELF for parameter set p (sources written to out_dir)."""
-    files = ukf_sources(p)
+def build_firmware(p: ThrottleParams, out_dir: Path, controller_dir: Path | None = None) -> Path:
+    """The PIL ELF for parameter set p (sources written to out_dir). With ``controller_dir``
+    (sources emitted by ``etcgen emit`` for p) the firmware also runs the time-optimal etc_step
+    (commands 0x03 / 0x04), its UKF being the emitted one."""
+    if controller_dir is None:
+        files = ukf_sources(p)
+    else:
+        files = {f.name: f.read_text() for f in sorted(controller_dir.glob("etc_*.[ch]"))}
     files["etc_pid_params.c"] = pid_params_source(p)
     write_files(out_dir, files)
     sources = [out_dir / n for n in sorted(files) if n.endswith(".c")]
     sources += [PID_DIR / "etc_pid.c", PIL_DIR / "startup.c", PIL_DIR / "pil_main.c"]
     elf = out_dir / "etc_pil.elf"
     cmd = ["arm-none-eabi-gcc", *ARM_FLAGS, *C_FLAGS, f"-I{out_dir}", f"-I{PID_DIR}"]
+    if controller_dir is not None:
+        cmd.append("-DETC_PIL_TOM")
     cmd += [str(s) for s in sources]
     cmd += ["-nostartfiles", "--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections"]
     cmd += [f"-T{PIL_DIR / 'mps2_an386.ld'}", "-o", str(elf), "-lm"]
@@ -132,10 +143,19 @@ class PilSession:
         if cmd != 0x01:
             raise ConnectionError(f"PIL: init answered with command {cmd:#x}")
 
-    def step(self, theta_meas_deg: float, ref_deg: float) -> tuple[float, int, int]:
-        """(u_volt, status, instructions) of one step (instructions from SysTick ticks)."""
-        cmd, payload = self.request(0x02, struct.pack("<ff", theta_meas_deg, ref_deg))
-        if cmd != 0x02:
+    def init_tom(self, theta_meas_deg: float) -> None:
+        cmd, _ = self.request(0x03, struct.pack("<f", theta_meas_deg))
+        if cmd != 0x03:
+            raise ConnectionError(f"PIL: etc_init answered with command {cmd:#x}")
+
+    def step(
+        self, theta_meas_deg: float, ref_deg: float, tom: bool = False
+    ) -> tuple[float, int, int]:
+        """(u_volt, status, instructions) of one PID step, or of one etc_step with ``tom``
+        (instructions from SysTick ticks)."""
+        want = 0x04 if tom else 0x02
+        cmd, payload = self.request(want, struct.pack("<ff", theta_meas_deg, ref_deg))
+        if cmd != want:
             raise ConnectionError(f"PIL: step answered with command {cmd:#x}")
         u, status, ticks = struct.unpack("<fiI", payload)
         return u, status, ticks * INSTRUCTIONS_PER_TICK
@@ -147,6 +167,24 @@ def frame(cmd: int, payload: bytes) -> bytes:
     for b in body:
         chk ^= b
     return bytes([0xA5, len(body)]) + body + bytes([chk])
+
+
+class PilTomController:
+    """Adapter for sil.harness.run: the generated etc_step in the firmware under QEMU."""
+
+    def __init__(self, session: PilSession) -> None:
+        self.session = session
+        self.instructions: list[int] = []
+        self.status: list[int] = []
+
+    def init(self, theta_meas_deg: float) -> None:
+        self.session.init_tom(theta_meas_deg)
+
+    def step(self, theta_meas_deg: float, ref_deg: float) -> float:
+        u, status, ins = self.session.step(theta_meas_deg, ref_deg, tom=True)
+        self.instructions.append(ins)
+        self.status.append(status)
+        return u
 
 
 class PilPidController:
@@ -163,3 +201,44 @@ class PilPidController:
         u, _, ins = self.session.step(theta_meas_deg, ref_deg)
         self.instructions.append(ins)
         return u
+
+
+def run_pil(
+    scenarios: list[Any],
+    controllers: list[str],
+    p: ThrottleParams,
+    controller_dir: Path | None,
+    out_dir: Path,
+) -> dict[str, Any]:
+    """The scenarios with each controller in the firmware under QEMU: step metrics (as SIL)
+    and instructions per step (median, worst), the worst converted at every MCU profile."""
+    from etcgen.codegen.mcu import load_profiles
+    from sil.harness import run
+    from sil.metrics import step_metrics
+
+    elf = build_firmware(p, out_dir, controller_dir if "tom" in controllers else None)
+    rows: list[dict[str, Any]] = []
+    worst: dict[str, int] = {}
+    with PilSession(elf) as session:
+        for sc in scenarios:
+            for name in controllers:
+                ctrl: PilTomController | PilPidController = (
+                    PilTomController(session) if name == "tom" else PilPidController(session)
+                )
+                rec = run(ctrl, sc, p)
+                ins = ctrl.instructions
+                worst[name] = max(worst.get(name, 0), max(ins))
+                rows.append(
+                    {
+                        "scenario": sc.name,
+                        "controller": name,
+                        "steps": [dataclasses.asdict(s) for s in step_metrics(rec)],
+                        "instructions_median": float(np.median(ins)),
+                        "instructions_worst": int(max(ins)),
+                    }
+                )
+    at_mcu = {
+        prof.name: {name: 1e3 * prof.seconds(w) for name, w in worst.items()}
+        for prof in load_profiles().values()
+    }
+    return {"runs": rows, "worst_instructions": worst, "worst_ms_at_mcu": at_mcu}

@@ -37,12 +37,17 @@ def example_state(art: ControllerArtifact) -> list[float]:
 
 
 def _params(art: ControllerArtifact, params: ThrottleParams | None) -> ThrottleParams:
+    """The parameters of the step and UKF sources: the artifact's, or ``params`` when their
+    synthesis sections equal the artifact's (the estimator, prefilter, sensor range and load
+    sections may differ: the law does not depend on them)."""
     if params is None:
         return params_from_dict(art.meta["params"])
-    if params.to_dict() != art.meta["params"]:
+    theirs = params_from_dict(art.meta["params"]).synthesis_dict()
+    differ = [name for name, d in params.synthesis_dict().items() if d != theirs[name]]
+    if differ:
         raise ValueError(
-            "the parameters differ from the artifact's (meta['params']): the UKF model would not "
-            "be the one the law was synthesised on; emit with the artifact's parameters"
+            f"the parameters' sections {', '.join(differ)} differ from the artifact's "
+            "(meta['params']): the law was synthesised for other ones; synthesise again"
         )
     return params
 

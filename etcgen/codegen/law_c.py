@@ -18,6 +18,7 @@ from etcgen.codegen.law_tables import (
     ETC_OUTSIDE,
     KIND_LOWER,
     KIND_UPPER,
+    PACKED_C_WIDTH,
     LawTables,
 )
 from etcgen.codegen.render import render
@@ -119,6 +120,11 @@ def row_tables(t: LawTables) -> list[CTable]:
             _signed(f"etc_hp_w{j}", f.W[:, j], f.widths[j], f"W_{j}, {f.widths[j]}-bit")
             for j in range(f.W.shape[1])
         ]
+        if f.c_width == PACKED_C_WIDTH:
+            k = f.k.astype(np.int64)
+            word = ((f.C & 0xFFFFF) << 12) | (k << 7) | (kind << 5) | f.sh
+            comment = "C (20-bit) << 12 | k << 7 | kind << 5 | sh: V = sum W q + C 2^k"
+            return [*cols, _unsigned("etc_hp_ck", word, comment, ctype="uint32_t")]
         return [
             *cols,
             _signed("etc_hp_c", f.C, f.c_width, f"C, {f.c_width}-bit"),

@@ -27,19 +27,23 @@ three forms of beta(x) = c + h.x_SI:
   its interval to the du box), so the fixed-point code never multiplies by a huge 1/a.
 
 **Fixed-point evaluation** (numeric = "fixed"): per stored row the integers W_j (per-column width
-16, 24 or 32 bits, chosen from the data), C (24 or 32 bits) and the exponents s, k <= K_MAX give
-the int64
+16, 24 or 32 bits, chosen from the data), C (20, 24 or 32 bits; a 20-bit C shares one 32-bit word
+with k, the kind and the du shift) and the exponents s, k <= K_MAX give the int64
 
     V = sum_j W_j q_j + C 2^k,    V / 2^s ~ beta_tightened(x),
 
 with W_j = round(h_j 2^-e_j 2^s). A state row holds iff V >= 0; an upper (lower) row gives the
-du bound floor(V / 2^(s - e_u)) (ceil) in the common du quantum 2^-e_u. The accumulation never
+du bound floor(V / 2^(s - e_u)) (ceil) in the common du quantum 2^-e_u (e_u is lowered, by at most
+DU_EXP_DROP_MAX bits, when a du row needs s < e_u). The accumulation never
 overflows: ``encode_fixed`` checks sum_j |W_j| max|q_j| + |C| 2^k < 2^62 for every row.
 
-**Tightening** (the proof of conservativeness, per row, in row-normalised internal units). With
-d_j = |W_j 2^-s - w_j| (the coefficient rounding, w_j = h_j 2^-e_j) and f_j the truncation of q_j:
+**Tightening** (the proof of conservativeness, per row, in row-normalised internal units). The
+C law evaluates a row only after the box test of a polytope that uses it, so q lies in the row's
+range (``row_ranges``: centre m_j, half-width R_j per column, the union of those boxes). With
+delta_j = W_j 2^-s - w_j (the coefficient rounding, known exactly; w_j = h_j 2^-e_j), whose value
+delta.m at the centre moves into the constant, and F_j the truncation of q_j:
 
-    |beta(x) - (V / 2^s - (C 2^k / 2^s - c_t))| <= E = sum_j |w_j| F_j + sum_j d_j max|q_j| + eps64
+    |beta(x) - (V / 2^s - (C 2^k / 2^s - c_t))| <= E = sum_j |w_j| F_j + sum_j |delta_j| R_j + eps64
 
 where c_t is the tightened constant and eps64 bounds the float64 arithmetic of this module. C is
 rounded towards the safe side (floor for state and upper rows, ceil for lower rows) and so is the
@@ -73,6 +77,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from fractions import Fraction
 from typing import TYPE_CHECKING, Any
@@ -107,9 +112,20 @@ FLOAT_EXACT_BITS = 24
 DU_EXP_DROP_MAX = 4
 #: Storage widths tried for the coefficient columns and the constant (bits).
 COEF_WIDTHS = (16, 24, 32)
-CONST_WIDTHS = (24, 32)
-#: The chosen widths keep the worst tightening below this fraction of the target margin.
+CONST_WIDTHS = (20, 24, 32)
+#: With a 20-bit constant, C, k, the row kind and the du shift share one 32-bit word
+#: (C 20 | k 5 | kind 2 | sh 5 bits): the shift must then stay below 2^PACKED_SH_BITS.
+PACKED_C_WIDTH = 20
+PACKED_SH_BITS = 5
+#: The chosen widths keep the worst tightening below this fraction of the target margin ...
 TIGHTENING_BUDGET_FRACTION = 0.9
+#: ... and the narrowest such layout is taken whose level equals the float reference law's on
+#: at least this share of sampled in-set states (AGREEMENT_SAMPLES_PER_REGION per region): the
+#: integer regions are smaller than the float ones, so a state near a boundary may need one
+#: level more.
+LEVEL_AGREEMENT = 0.999
+AGREEMENT_SAMPLES_PER_REGION = 5
+AGREEMENT_SEED = 11
 #: Per-row exponent used when a row has no state coefficient (a pure du bound).
 S_NO_COEF = 40
 #: |V| bound of the int64 accumulation (leaves a factor 2 of headroom to INT64_MAX).
@@ -361,6 +377,9 @@ def _encode_at(
     t = c0 + forms.safe_dir * (tau / forms.weight)
     t = t + forms.safe_dir * EPS64 * np.abs(t)  # the float64 rounding of t, to the safe side
     C, k = _constant(t, s, forms.safe_dir, c_width)
+    # the constant's rounding (to the safe side) shrinks the row further: count it, so that the
+    # tightening is the whole distance between the float and the integer row
+    tau = tau + forms.weight * np.abs(np.ldexp(C.astype(float), k - s) - t)
     return W.astype(np.int64), C, k, tau
 
 
@@ -387,36 +406,40 @@ def _acc_bound(W: IntArray, C: IntArray, k: IntArray, qmax: IntArray) -> NDArray
     return b * (1 + 1e-12)
 
 
-def choose_fixed(
+def row_header_bytes(c_width: int) -> int:
+    """Bytes per row besides the coefficients: C, k and kind | sh (packed for 20-bit C)."""
+    return 4 if c_width == PACKED_C_WIDTH else c_width // 8 + 2
+
+
+def fixed_candidates(
     forms: RowForms,
     quant: Quantizer,
     du_exp: int,
     budget: float,
     q_range: RowRanges | None = None,
-) -> FixedRows:
-    """The narrowest storage (bytes per row) whose worst tightening stays within ``budget``;
-    ties go to the smaller worst tightening. Falls back to all-32-bit storage."""
-    best: tuple[int, float, FixedRows] | None = None
-    for widths in itertools.product(COEF_WIDTHS, repeat=NXB):
-        for cw in CONST_WIDTHS:
-            size = sum(widths) // 8 + cw // 8
-            if best is not None and size > best[0]:
+) -> Iterator[FixedRows]:
+    """The storage layouts whose worst tightening stays within ``budget``, narrowest first
+    (bytes per row; ties: the smaller worst, then the smaller median tightening), encoded
+    lazily one size at a time. All-32-bit storage closes the sequence as the fallback."""
+    combos = [(w, cw) for w in itertools.product(COEF_WIDTHS, repeat=NXB) for cw in CONST_WIDTHS]
+    by_size: dict[int, list[tuple[tuple[int, ...], int]]] = {}
+    for w, cw in combos:
+        by_size.setdefault(sum(w) // 8 + row_header_bytes(cw), []).append((w, cw))
+    for size in sorted(by_size):
+        group: list[tuple[float, float, int, FixedRows]] = []
+        for w, cw in by_size[size]:
+            enc = encode_fixed(forms, quant, du_exp, w, cw, q_range)
+            if enc is None or (cw == PACKED_C_WIDTH and enc.sh.max(initial=0) >> PACKED_SH_BITS):
                 continue
-            enc = encode_fixed(forms, quant, du_exp, widths, cw, q_range)
-            if enc is None or enc.tightening.size == 0:
-                worst = 0.0 if enc is not None else np.inf
-            else:
-                worst = float(enc.tightening.max())
-            if enc is None or worst > budget:
-                continue
-            if best is None or (size, worst) < (best[0], best[1]):
-                best = (size, worst, enc)
-    if best is None:
-        enc = encode_fixed(forms, quant, du_exp, (32,) * NXB, 32, q_range)
-        if enc is None:
-            raise LawTablesError("a du row cannot be represented in 32-bit fixed point")
-        return enc
-    return best[2]
+            t = enc.tightening
+            worst = float(t.max()) if t.size else 0.0
+            if worst <= budget:
+                group.append((worst, float(np.median(t)) if t.size else 0.0, len(group), enc))
+        yield from (g[3] for g in sorted(group, key=lambda g: g[:3]))
+    wide = encode_fixed(forms, quant, du_exp, (32,) * NXB, 32, q_range)
+    if wide is None:
+        raise LawTablesError("a du row cannot be represented in 32-bit fixed point")
+    yield wide
 
 
 # ---- float32 encoding -------------------------------------------------------------------------
@@ -637,24 +660,8 @@ def row_ranges(store: RowStore, index: LawIndex, quant: Quantizer) -> RowRanges:
     return RowRanges(centre=np.floor((rlo + rhi) / 2), half=np.maximum(rhi - rlo, 0) / 2 + 1)
 
 
-def _rows(
-    art: ControllerArtifact,
-    forms: RowForms,
-    quant: Quantizer,
-    numeric: str,
-    e_u: int,
-    q_range: RowRanges | None = None,
-) -> tuple[FixedRows | None, FloatRows | None]:
-    """The encoded rows, checked against the synthesis target margin."""
+def _check_margin(art: ControllerArtifact, numeric: str, tau: Array) -> None:
     margin = float(art.meta["margins"]["target_margin"])
-    fixed: FixedRows | None = None
-    floats: FloatRows | None = None
-    if numeric == "fixed":
-        fixed = choose_fixed(forms, quant, e_u, TIGHTENING_BUDGET_FRACTION * margin, q_range)
-        tau = fixed.tightening
-    else:
-        floats = encode_float(forms, quant)
-        tau = floats.tightening
     worst = float(tau.max()) if tau.size else 0.0
     if worst > margin:
         raise LawTablesError(
@@ -663,7 +670,27 @@ def _rows(
             "successor of an accepted state could leave the next level's set; raise "
             "design.target_margin"
         )
-    return fixed, floats
+
+
+def level_agreement(t: LawTables, X: Array, ref_level: IntArray) -> float:
+    """Share of the states (all in the covered set) where the integer law's level equals the
+    reference's."""
+    from etcgen.codegen.law_model import LawModel
+
+    return float(np.mean(LawModel(t)(X).level == ref_level)) if X.shape[0] else 1.0
+
+
+def _agreement_states(art: ControllerArtifact) -> tuple[Array, IntArray]:
+    """Uniform in-set states (as float32 values) and their reference levels."""
+    from etcgen.codegen.law_vectors import uniform_states
+    from etcgen.synthesis.law import ReferenceLaw
+
+    rng = np.random.default_rng(AGREEMENT_SEED)
+    U = uniform_states(art, AGREEMENT_SAMPLES_PER_REGION, rng)
+    X = np.vstack(list(U.values())).astype(np.float32).astype(np.float64)
+    ref = ReferenceLaw(art)(X)
+    ok = ref.level >= 0
+    return X[ok], ref.level[ok].astype(np.int64)
 
 
 def _index(
@@ -688,10 +715,25 @@ def _index(
     return store, index
 
 
+#: Tables already built in this process, by (artifact digest, numeric): LawTables is immutable
+#: and the choice of the fixed-point layout samples the law (seconds on the default artifact).
+_BUILT: dict[tuple[str, str], LawTables] = {}
+_BUILT_MAX = 8
+
+
 def build_tables(art: ControllerArtifact, numeric: str = "fixed") -> LawTables:
     """The law's tables for ``numeric`` "fixed" (int32 / int64) or "float" (float32)."""
     if numeric not in NUMERIC:
         raise LawTablesError(f"numeric must be one of {', '.join(NUMERIC)}; got {numeric!r}")
+    key = (art.digest(), numeric)
+    if key not in _BUILT:
+        if len(_BUILT) >= _BUILT_MAX:
+            _BUILT.pop(next(iter(_BUILT)))
+        _BUILT[key] = _build_tables(art, numeric)
+    return _BUILT[key]
+
+
+def _build_tables(art: ControllerArtifact, numeric: str) -> LawTables:
     m = art.meta
     du_max = float(m["params"]["limits"]["du_max_V"])
     law = m["law"]
@@ -706,27 +748,45 @@ def build_tables(art: ControllerArtifact, numeric: str = "fixed") -> LawTables:
     store, perm = own_blocks(store)
     forms = forms.take(perm)
     q_range = row_ranges(store, index, quant)
-    fixed, floats = _rows(art, forms, quant, numeric, du_exponent(du_max), q_range)
-    e_u = fixed.du_exp if fixed is not None else du_exponent(du_max)
-    return LawTables(
-        numeric=numeric,
-        quant=quant,
-        store=store,
-        forms=forms,
-        fixed=fixed,
-        floats=floats,
-        du_exp=e_u,
-        du_max=du_max,
-        du_max_q=math.floor(math.ldexp(du_max, e_u)),
-        du_max_f=_f32_inward(du_max, False),
-        zero_num=num,
-        zero_den=den,
-        zero_frac_f=np.float32(law["zero_margin_fraction"]),
-        bonus_q=round(math.ldexp(bonus, e_u)),
-        bonus_f=np.float32(bonus),
-        levels=int(art.arrays["region_level"].max(initial=0)),
-        regions=art.n_regions,
-        target_margin=float(m["margins"]["target_margin"]),
-        index=index,
-        q_range=q_range,
-    )
+    e_u0 = du_exponent(du_max)
+    floats: FloatRows | None = None
+
+    def tables(fixed: FixedRows | None) -> LawTables:
+        e_u = fixed.du_exp if fixed is not None else e_u0
+        return LawTables(
+            numeric=numeric,
+            quant=quant,
+            store=store,
+            forms=forms,
+            fixed=fixed,
+            floats=floats,
+            du_exp=e_u,
+            du_max=du_max,
+            du_max_q=math.floor(math.ldexp(du_max, e_u)),
+            du_max_f=_f32_inward(du_max, False),
+            zero_num=num,
+            zero_den=den,
+            zero_frac_f=np.float32(law["zero_margin_fraction"]),
+            bonus_q=round(math.ldexp(bonus, e_u)),
+            bonus_f=np.float32(bonus),
+            levels=int(art.arrays["region_level"].max(initial=0)),
+            regions=art.n_regions,
+            target_margin=float(m["margins"]["target_margin"]),
+            index=index,
+            q_range=q_range,
+        )
+
+    if numeric != "fixed":
+        floats = encode_float(forms, quant)
+        _check_margin(art, numeric, floats.tightening)
+        return tables(None)
+    budget = TIGHTENING_BUDGET_FRACTION * float(m["margins"]["target_margin"])
+    X, ref_level = _agreement_states(art)
+    t = None
+    for enc in fixed_candidates(forms, quant, e_u0, budget, q_range):  # narrowest first
+        t = tables(enc)
+        if level_agreement(t, X, ref_level) >= LEVEL_AGREEMENT:
+            break
+    assert t is not None and t.fixed is not None  # the all-32-bit layout closes the sequence
+    _check_margin(art, numeric, t.fixed.tightening)
+    return t

@@ -2,15 +2,29 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from etcgen.codegen.model_tables import model_tables
 from etcgen.codegen.render import render
 from etcgen.config import ThrottleParams
 from etcgen.model.pwa import PWAModel
 
 
+def _distinct_maps(A: np.ndarray, B: np.ndarray, f: np.ndarray) -> tuple[list[int], np.ndarray]:
+    """The first dynamics of each distinct float32 affine map (A, B, f), and every dynamics'
+    map number: cells that share a map store it once."""
+    keys = np.hstack([A.reshape(len(A), -1), B, f]).astype(np.float32)
+    _, first, inv = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)  # maps numbered in the order of their first dynamics
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return [int(first[k]) for k in order], rank[inv.ravel()]
+
+
 def model_sources(p: ThrottleParams, model: PWAModel | None = None) -> dict[str, str]:
     model = PWAModel(p) if model is None else model
     t = model_tables(model)
+    maps, map_of = _distinct_maps(t.A, t.B, t.f)
     ctx = {
         "param_hash": p.hash(),
         "summary": f"DT PWA model: {len(model.dynamics)} dynamics, {len(t.h)} cell rows.",
@@ -20,9 +34,12 @@ def model_sources(p: ThrottleParams, model: PWAModel | None = None) -> dict[str,
         "H": t.H.tolist(),
         "h": t.h.tolist(),
         "row0": t.row0,
-        "A": [a.ravel().tolist() for a in t.A],
-        "B": t.B.tolist(),
-        "F": t.f.tolist(),
+        "A": [t.A[k].ravel().tolist() for k in maps],
+        "B": t.B[maps].tolist(),
+        "F": t.f[maps].tolist(),
+        "nmaps": len(maps),
+        "map_of": map_of.tolist(),
+        "map_ctype": "uint8_t" if len(maps) <= 256 else "uint16_t",
         "bucket0": t.bucket0,
         "nbuckets": len(t.bucket0) - 1,
         "split_H": t.split_H.tolist(),

@@ -53,8 +53,15 @@ def c_floats(xs: Iterable[float], per_line: int = 6, indent: int = 4) -> str:
     return (",\n" + pad).join(lines)
 
 
+def c_uint32_or_int(x: int) -> str:
+    """An int32_t constant, or a uint32_t one (suffix u) for 2^31 <= x < 2^32."""
+    v = int(x)
+    return f"{v}u" if 2**31 <= v < 2**32 else c_int(v)
+
+
 def c_ints(xs: Iterable[int], per_line: int = 12, indent: int = 4) -> str:
-    items = [c_int(x) for x in xs]
+    """Table entries: int32_t values, or uint32_t ones of an unsigned table."""
+    items = [c_uint32_or_int(x) for x in xs]
     pad = " " * indent
     lines = [", ".join(items[i : i + per_line]) for i in range(0, len(items), per_line)]
     return (",\n" + pad).join(lines)

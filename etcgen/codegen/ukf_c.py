@@ -13,12 +13,12 @@ import numpy as np
 from etcgen.codegen.model_c import model_sources
 from etcgen.codegen.render import render
 from etcgen.config import ThrottleParams
-from etcgen.estimation.ukf import JITTER_REL, ThrottleUKF
+from etcgen.estimation.ukf import JITTER_REL, ThrottleUKF, ukf_model_params
 from etcgen.model.pwa import PWAModel
 
 
 def ukf_sources(p: ThrottleParams, model: PWAModel | None = None) -> dict[str, str]:
-    model = PWAModel(p) if model is None else model
+    model = PWAModel(ukf_model_params(p)) if model is None else model
     f = ThrottleUKF(p, model)
     ctx = {
         "param_hash": p.hash(),

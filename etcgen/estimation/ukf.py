@@ -19,6 +19,7 @@ Robustness:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +44,7 @@ class ThrottleUKF:
 
     def __init__(self, params: ThrottleParams, model: PWAModel | None = None) -> None:
         self.p = params
-        self.model = PWAModel(params) if model is None else model
+        self.model = PWAModel(ukf_model_params(params)) if model is None else model
         u = params.ukf
         self.n = 4 if u.load_state else 3
         s = params.design.m_f_scale
@@ -145,6 +146,12 @@ class ThrottleUKF:
         self.z = self.z + K * nu
         self.P = _sym(self.P - np.outer(K, K) * S)
         return UpdateResult(True, float(nis))
+
+
+def ukf_model_params(p: ThrottleParams) -> ThrottleParams:
+    """The parameters of the UKF's DT model: the design's, with ``ukf.switch_subdivisions``."""
+    design = dataclasses.replace(p.design, switch_subdivisions=p.ukf.switch_subdivisions)
+    return dataclasses.replace(p, design=design)
 
 
 def _sym(P: Array) -> Array:

@@ -191,7 +191,7 @@ def _meta(aug: AugmentedSystem, L: Levels, arrays: dict[str, Any]) -> dict[str, 
 
 
 def cache_path(params: ThrottleParams, cache_dir: str | Path = DEFAULT_CACHE) -> Path:
-    key = params.hash(synthesis=SYNTHESIS_REVISION)
+    key = params.synthesis_hash(synthesis=SYNTHESIS_REVISION)
     return Path(cache_dir) / f"controller-{key}.npz"
 
 

@@ -3,16 +3,22 @@
  * Request  : 0xA5, len, cmd, payload[len - 1], checksum   (checksum = xor of len..payload)
  *   cmd 0x01 init  payload: float theta_meas_deg
  *   cmd 0x02 step  payload: float theta_meas_deg, float ref_deg
+ *   cmd 0x03 init and cmd 0x04 step: the same for the time-optimal etc_step (built with
+ *            -DETC_PIL_TOM and the emitted controller sources)
  * Response : 0x5A, len, cmd, payload[len - 1], checksum
  *   step payload: float u_volt, int32 status, uint32 systick ticks spent in the step
  *   error (cmd 0xEE) payload: uint8 reason (1 checksum, 2 length, 3 unknown command,
  *                                           4 truncated: a byte missing for BYTE_TIMEOUT_TICKS)
- * The step runs the UKF update, the PID baseline and the UKF prediction. */
+ * The PID step runs the UKF update, the PID baseline and the UKF prediction (status: 1 if the
+ * measurement was accepted); the etc_step answers its own status (level, ETC_OUTSIDE, ...). */
 #include <stdint.h>
 #include <string.h>
 
 #include "etc_pid.h"
 #include "etc_ukf.h"
+#ifdef ETC_PIL_TOM
+#include "etc_controller.h"
+#endif
 
 #define UART_DATA (*(volatile uint32_t *)0x40004000u)
 #define UART_STATE (*(volatile uint32_t *)0x40004004u)
@@ -27,6 +33,9 @@
 extern const etc_pid_params_t etc_pil_pid_params;
 static etc_pid_state_t pid;
 static etc_ukf_t ukf;
+#ifdef ETC_PIL_TOM
+static etc_ctx_t tom;
+#endif
 
 static uint8_t rx(void) {
     while (!(UART_STATE & 2u)) {
@@ -71,22 +80,30 @@ static float get_f32(const uint8_t *p) {
     return v;
 }
 
-static void do_step(const uint8_t *payload) {
-    float theta = get_f32(payload), ref = get_f32(payload + 4), u;
+static void do_step(const uint8_t *payload, uint8_t cmd) {
+    float theta = get_f32(payload), ref = get_f32(payload + 4), u = 0.0f;
     uint8_t out[12];
     int32_t status;
     uint32_t t0, t1, ticks;
     SYST_CVR = 0u;
     t0 = SYST_CVR;
-    status = etc_ukf_update(&ukf, theta);
-    u = etc_pid_step(&etc_pil_pid_params, &pid, theta, ref);
-    etc_ukf_predict(&ukf, u);
+    if (cmd == 0x02u) {
+        status = etc_ukf_update(&ukf, theta);
+        u = etc_pid_step(&etc_pil_pid_params, &pid, theta, ref);
+        etc_ukf_predict(&ukf, u);
+    } else {
+#ifdef ETC_PIL_TOM
+        status = etc_step(&tom, theta, ref, &u);
+#else
+        status = 0;
+#endif
+    }
     t1 = SYST_CVR;
     ticks = (t0 - t1) & 0x00FFFFFFu; /* SysTick counts down */
     memcpy(out, &u, 4);
     memcpy(out + 4, &status, 4);
     memcpy(out + 8, &ticks, 4);
-    send(0x02u, out, 12u);
+    send(cmd, out, 12u);
 }
 
 int main(void) {
@@ -132,7 +149,14 @@ int main(void) {
             etc_ukf_init(&ukf, theta, 0.0f);
             send(0x01u, buf + 1, 4u);
         } else if (buf[0] == 0x02u && len == 9) {
-            do_step(buf + 1);
+            do_step(buf + 1, 0x02u);
+#ifdef ETC_PIL_TOM
+        } else if (buf[0] == 0x03u && len == 5) {
+            etc_init(&tom, get_f32(buf + 1));
+            send(0x03u, buf + 1, 4u);
+        } else if (buf[0] == 0x04u && len == 9) {
+            do_step(buf + 1, 0x04u);
+#endif
         } else {
             send_error(3u);
         }

@@ -80,3 +80,34 @@ def float_law(
 def states(small_artifact: ControllerArtifact) -> dict[str, np.ndarray]:
     """~10 000 states in the categories of etcgen.codegen.law_vectors."""
     return law_states(small_artifact, np.random.default_rng(4), per_region=60, n_other=1500)
+
+
+def assert_refines_reference(
+    art: ControllerArtifact, X: np.ndarray, cat: np.ndarray, c: LawResult, limit: float, label: str
+) -> None:
+    """The C results ``c`` on float32-valued states X (categories ``cat``) against the float
+    reference law: the same bad inputs, the C level never below the reference's, the level
+    differing on at most ``limit`` of the uniform in-set states, every C du feasible (Sec. IV-A
+    constraints, successor in the level z-1 set, X^I for z <= 1)."""
+    from etcgen.codegen.law_vectors import CATEGORIES
+    from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, ReferenceLaw
+    from etcgen.verification.checks import Verifier
+
+    ref = ReferenceLaw(art)(X)
+    assert np.array_equal(c.level == BAD_INPUT, ref.level == BAD_INPUT)
+    inf = np.iinfo(np.intp).max
+    c_lev = np.where(c.level == OUTSIDE, inf, c.level)
+    r_lev = np.where(ref.level == OUTSIDE, inf, ref.level)
+    assert not np.any(c_lev < r_lev), "the C level is never below the reference's"
+    uni = (cat == CATEGORIES.index("uniform")) & (ref.level >= 0)
+    share = float(np.mean(c.level[uni] != ref.level[uni]))
+    assert share <= limit, f"{label}: level differs on {share:.3%} of uniform states"
+    v = Verifier(art)
+    got = c.level >= 0
+    Xi = v.aug.to_internal(X[got])
+    du, lev = c.du[got], c.level[got]
+    ok = v.constraints_ok(Xi, du)
+    succ = v.aug.step(Xi, du)
+    nxt = v.law(v.to_si(succ)).level
+    in_target = np.where(lev <= 1, v.in_xi(succ), (nxt >= 0) & (nxt <= lev - 1))
+    assert (ok & in_target).all(), f"{label}: {int((~(ok & in_target)).sum())} infeasible C du"

@@ -17,11 +17,11 @@ from etcgen.codegen.law_tables import KIND_UPPER
 from etcgen.codegen.law_vectors import CATEGORIES
 from etcgen.codegen.render import write_files
 from etcgen.synthesis.artifact import ControllerArtifact
-from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, LawResult, ReferenceLaw
+from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, LawResult
 from etcgen.verification.checks import Verifier
 from sil.cbuild import build_shared, load
 
-from .conftest import Emitted
+from .conftest import Emitted, assert_refines_reference
 
 #: Uniform in-set states whose C level may differ from the reference's (share). The law is
 #: tightened by up to TIGHTENING_BUDGET_FRACTION of the target margin; a state that close to
@@ -81,36 +81,12 @@ def test_index_does_not_change_the_law(law: Emitted, states: dict[str, np.ndarra
     assert _same(law.model(X), LawModel(law.tables, full_scan=True)(X)).all()
 
 
-def _successor_ok(v: Verifier, X: np.ndarray, res: LawResult) -> np.ndarray:
-    """Sec. IV-A constraints at (x, du) and the successor in the level z-1 set (X^I for z <= 1),
-    for internal states X with C levels >= 0."""
-    ok = v.constraints_ok(X, res.du)
-    succ = v.aug.step(X, res.du)
-    nxt = v.law(v.to_si(succ)).level
-    in_target = np.where(res.level <= 1, v.in_xi(succ), (nxt >= 0) & (nxt <= res.level - 1))
-    return ok & in_target
-
-
 def test_against_the_reference_law(
     law: Emitted, small_artifact: ControllerArtifact, states: dict[str, np.ndarray]
 ) -> None:
     X, cat = _all(states)
     X = X.astype(np.float32).astype(np.float64)  # the states etc_law receives
-    c = law.c_law(X)
-    ref = ReferenceLaw(small_artifact)(X)
-    assert np.array_equal(c.level == BAD_INPUT, ref.level == BAD_INPUT)
-    inf = np.iinfo(np.intp).max
-    c_lev = np.where(c.level == OUTSIDE, inf, c.level)
-    r_lev = np.where(ref.level == OUTSIDE, inf, ref.level)
-    assert not np.any(c_lev < r_lev), "the C level is never below the reference's"
-    uni = (cat == CATEGORIES.index("uniform")) & (ref.level >= 0)
-    share = float(np.mean(c.level[uni] != ref.level[uni]))
-    assert share <= LEVEL_DIFF_SHARE, f"{law.numeric}: level differs on {share:.3%}"
-    v = Verifier(small_artifact)
-    got = c.level >= 0
-    sub = LawResult(c.du[got], c.level[got], c.region[got])
-    feasible = _successor_ok(v, v.aug.to_internal(X[got]), sub)
-    assert feasible.all(), f"{law.numeric}: {int((~feasible).sum())} infeasible C du"
+    assert_refines_reference(small_artifact, X, cat, law.c_law(X), LEVEL_DIFF_SHARE, law.numeric)
 
 
 def test_closed_loop_reaches_xi(law: Emitted, small_artifact: ControllerArtifact) -> None:

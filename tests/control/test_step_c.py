@@ -17,12 +17,15 @@ import numpy as np
 import pytest
 
 from etcgen.codegen.emit import emit
+from etcgen.config import load_params
 from etcgen.control.step import ControlStep, artifact_step
 from etcgen.synthesis.artifact import ControllerArtifact
 from sil.cstep import CStep
 from sil.harness import run
 from sil.scenarios import SCENARIOS
 
+#: The shipped parameters (the default artifact is synthesised from their synthesis sections).
+P = load_params()
 TOL_THETA_DEG, TOL_OMEGA, TOL_U = 1e-3, 1e-2, 1e-3
 SETTLE_STEPS = 10  # 50 ms after a discontinuity event
 MAX_EVENT_SHARE = 0.02
@@ -44,7 +47,7 @@ class _Closed:
 @pytest.fixture(scope="module")
 def src_dir(default_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("etc_step")
-    emit(default_artifact, d)
+    emit(default_artifact, d, params=P)
     return d
 
 
@@ -57,11 +60,11 @@ def test_c_step_equals_python_on_replay(
     default_artifact: ControllerArtifact, src_dir: Path, scenario: str
 ) -> None:
     rec = run(
-        _Closed(artifact_step(default_artifact)),
+        _Closed(artifact_step(default_artifact, params=P)),
         SCENARIOS[scenario],
-        artifact_step(default_artifact).p,
+        artifact_step(default_artifact, params=P).p,
     )
-    py, c = artifact_step(default_artifact), _c_step(default_artifact, src_dir)
+    py, c = artifact_step(default_artifact, params=P), _c_step(default_artifact, src_dir)
     py.init(float(rec.theta_meas[0]))
     c.init(float(rec.theta_meas[0]))
     events, since_event, worst = 0, SETTLE_STEPS + 1, np.zeros(3)

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from etcgen.config import load_params
-from etcgen.estimation.ukf import ThrottleUKF
+from etcgen.estimation.ukf import ThrottleUKF, ukf_model_params
 from etcgen.model.pwa import PWAModel
 from sil.plant import ThrottlePlant
 from sil.sensor import AngleSensor, quantize
 from sil.validation import hold_voltage
 
 P = load_params()
-MODEL = PWAModel(P)
+MODEL = PWAModel(ukf_model_params(P))  # the model the filter uses by default
 
 
 def run(plant: ThrottlePlant, f: ThrottleUKF, sensor: AngleSensor, us: list[float]) -> dict:

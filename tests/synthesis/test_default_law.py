@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from etcgen.config import load_params
+from etcgen.config import load_params, params_from_dict
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.verification.checks import Verifier
 
@@ -25,7 +25,8 @@ def v(default_artifact: ControllerArtifact) -> Verifier:
 def test_default_law_is_the_configured_one(default_artifact: ControllerArtifact) -> None:
     p = load_params()
     m = default_artifact.meta
-    assert m["param_hash"] == p.hash()
+    # the cache is keyed by the synthesis sections only (estimator tuning does not synthesise)
+    assert params_from_dict(m["params"]).synthesis_dict() == p.synthesis_dict()
     assert m["levels_reached"] == p.design.levels  # not a shrunken problem
     per = m["regions_per_level"]
     assert all(0 < n <= p.design.level_cap for n in per[1:])

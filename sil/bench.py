@@ -1,0 +1,265 @@
+"""The SIL bench (SIL issue): the paper's experiments in closed loop for the time-optimal
+controller (the generated etc_step, host build over cffi) and the PID + feedforward baseline,
+with per-step metrics, ramp tracking, limits and the levels / fallbacks the law used.
+
+``run_bench`` is what ``etcgen sil`` runs; ``bench_table`` formats its result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from etcgen.codegen.emit import emit
+from etcgen.config import ThrottleParams
+from etcgen.synthesis.artifact import ControllerArtifact
+from sil.cbuild import ROOT
+from sil.cstep import CStep
+from sil.harness import Record, run
+from sil.metrics import StepMetrics, step_metrics
+from sil.pid import PidController
+from sil.scenarios import Scenario
+from sil.sensor import AngleSensor
+
+Array = NDArray[np.float64]
+CONTROLLERS = ("tom", "pid")
+#: The ramp is judged outside and inside LH +- this band (paper Fig. 11b).
+RAMP_LH_BAND_DEG = 0.5
+ETC_OUTSIDE = -1
+
+
+class TomController:
+    """The generated etc_step as the harness's Controller; logs status, r_f and call time."""
+
+    def __init__(self, src_dir: Path, m_f_scale: float) -> None:
+        self.c = CStep(src_dir, m_f_scale)
+        self.status: list[int] = []
+        self.r_f: list[float] = []
+        self.seconds: list[float] = []
+
+    def init(self, theta_meas_deg: float) -> None:
+        self.c.init(theta_meas_deg)
+        self.status, self.r_f, self.seconds = [], [], []
+
+    def step(self, theta_meas_deg: float, ref_deg: float) -> float:
+        t0 = time.perf_counter()
+        u = self.c.step(theta_meas_deg, ref_deg)
+        self.seconds.append(time.perf_counter() - t0)
+        self.status.append(self.c.status)
+        self.r_f.append(float(self.c.ctx.r_f))
+        return u
+
+
+def sources_for(art: ControllerArtifact, params: ThrottleParams) -> Path:
+    """Emitted sources of the artifact with the step parameters ``params`` (cached by both)."""
+    key = f"{art.digest()[:12]}-{params.hash()[:12]}"
+    d = ROOT / "build" / "sil" / f"src-{key}"
+    if not (d / "manifest.json").exists():
+        emit(art, d, "fixed", params)
+    return d
+
+
+@dataclass
+class RunResult:
+    """One scenario with one controller."""
+
+    scenario: str
+    controller: str
+    record: Record
+    steps: list[StepMetrics]
+    max_current_A: float
+    max_omega_rad_s: float
+    ramp: dict[str, float] = field(default_factory=dict)
+    levels: dict[int, int] = field(default_factory=dict)  # level (or -1 fallback) -> samples
+    step_us: tuple[float, float] = (0.0, 0.0)  # median, worst wall time per etc_step
+    r_f: Array = field(default_factory=lambda: np.zeros(0))
+
+    def summary(self) -> dict[str, Any]:
+        st = self.steps
+        out: dict[str, Any] = {
+            "scenario": self.scenario,
+            "controller": self.controller,
+            "steps": [dataclasses.asdict(s) for s in st],
+            "worst_settling_ms": 1e3 * max((s.settling_s for s in st), default=0.0),
+            "worst_overshoot_deg": max((s.overshoot_deg for s in st), default=0.0),
+            "mean_ss_error_deg": float(np.mean([s.ss_error_deg for s in st])) if st else 0.0,
+            "worst_ss_error_deg": max((s.ss_error_deg for s in st), default=0.0),
+            "worst_u_p2p_mV": 1e3 * max((s.u_p2p_ss_V for s in st), default=0.0),
+            "max_current_A": self.max_current_A,
+            "max_omega_rad_s": self.max_omega_rad_s,
+            "fallback_samples": self.levels.get(ETC_OUTSIDE, 0),
+            "levels": {str(k): v for k, v in sorted(self.levels.items())},
+        }
+        if self.ramp:
+            out["ramp"] = self.ramp
+        if self.controller == "tom":
+            out["step_us_median"], out["step_us_worst"] = self.step_us
+        return out
+
+
+def ramp_metrics(rec: Record, r_f: Array, p: ThrottleParams) -> dict[str, float]:
+    """max |r_f - theta| and |r - theta| outside and inside LH +- RAMP_LH_BAND_DEG while the
+    reference ramps (and until it holds again)."""
+    moving = np.flatnonzero(np.diff(rec.r) != 0)
+    if moving.size == 0:
+        return {}
+    sel = np.arange(moving[0], min(moving[-1] + 2, len(rec.r)))
+    th = rec.theta[sel]
+    near = np.abs(th - p.spring.theta_LH_deg) <= RAMP_LH_BAND_DEG
+    e_f = np.abs(r_f[sel] - th) if r_f.size else np.abs(rec.r[sel] - th)
+    e_r = np.abs(rec.r[sel] - th)
+
+    def worst(e: Array, m: NDArray[np.bool_]) -> float:
+        return float(e[m].max()) if m.any() else 0.0
+
+    return {
+        "max_rf_err_outside_lh_deg": worst(e_f, ~near),
+        "max_rf_err_inside_lh_deg": worst(e_f, near),
+        "max_r_err_outside_lh_deg": worst(e_r, ~near),
+        "max_r_err_inside_lh_deg": worst(e_r, near),
+        "u_p2p_V": float(np.ptp(rec.u[sel])),
+    }
+
+
+def run_one(
+    name: str,
+    controller: Any,
+    scenario: Scenario,
+    params: ThrottleParams,
+    plant_params: ThrottleParams | None = None,
+    sensor: AngleSensor | None = None,
+    m_L_Nm: float = 0.0,
+    load_from_s: float = 0.0,
+) -> RunResult:
+    rec = run(controller, scenario, params, plant_params, sensor, m_L_Nm, load_from_s)
+    levels: dict[int, int] = {}
+    r_f = np.zeros(0)
+    step_us = (0.0, 0.0)
+    if isinstance(controller, TomController):
+        vals, counts = np.unique(controller.status, return_counts=True)
+        levels = {int(v): int(c) for v, c in zip(vals, counts, strict=True)}
+        r_f = np.array(controller.r_f)
+        us = 1e6 * np.array(controller.seconds)
+        step_us = (float(np.median(us)), float(us.max()))
+    return RunResult(
+        scenario.name,
+        name,
+        rec,
+        step_metrics(rec),
+        float(rec.max_abs_current.max()),
+        float(rec.max_abs_omega.max()),
+        ramp_metrics(rec, r_f, params)
+        if any(seg[0] == "ramp" for seg in scenario.segments)
+        else {},
+        levels,
+        step_us,
+        r_f,
+    )
+
+
+def make_controllers(
+    names: list[str], art: ControllerArtifact | None, params: ThrottleParams
+) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for name in names:
+        if name == "tom":
+            if art is None:
+                raise ValueError("the time-optimal controller needs an artifact")
+            out[name] = TomController(sources_for(art, params), params.design.m_f_scale)
+        elif name == "pid":
+            out[name] = PidController(params)
+        else:
+            raise ValueError(f"unknown controller {name!r}; allowed: {', '.join(CONTROLLERS)}")
+    return out
+
+
+def run_bench(
+    scenarios: list[Scenario],
+    controllers: list[str],
+    params: ThrottleParams,
+    art: ControllerArtifact | None,
+    plant_params: ThrottleParams | None = None,
+) -> list[RunResult]:
+    """Every scenario with every controller, on the nominal (or ``plant_params``) plant."""
+    ctrl = make_controllers(controllers, art, params)
+    return [
+        run_one(name, c, sc, params, plant_params) for sc in scenarios for name, c in ctrl.items()
+    ]
+
+
+def bench_table(results: list[RunResult]) -> str:
+    """One line per scenario and controller."""
+    head = (
+        f"{'scenario':<18} {'ctrl':<4} {'settle ms':>9} {'over deg':>8} {'ss err':>7} "
+        f"{'u p2p mV':>8} {'|i| A':>6} {'|w| rad/s':>9} {'fallback':>8}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in results:
+        s = r.summary()
+        lines.append(
+            f"{r.scenario:<18} {r.controller:<4} {s['worst_settling_ms']:>9.1f} "
+            f"{s['worst_overshoot_deg']:>8.3f} {s['worst_ss_error_deg']:>7.3f} "
+            f"{s['worst_u_p2p_mV']:>8.1f} {s['max_current_A']:>6.2f} "
+            f"{s['max_omega_rad_s']:>9.1f} {s['fallback_samples']:>8d}"
+        )
+        if r.ramp:
+            rp = r.ramp
+            lines.append(
+                f"{'':<18} ramp: |r_f-theta| {rp['max_rf_err_outside_lh_deg']:.3f} outside / "
+                f"{rp['max_rf_err_inside_lh_deg']:.3f} inside LH, |r-theta| "
+                f"{rp['max_r_err_outside_lh_deg']:.3f} / {rp['max_r_err_inside_lh_deg']:.3f} deg"
+            )
+    return "\n".join(lines)
+
+
+#: The scenarios of the robustness runs: 2-degree squares and stairs, the 15-degree stairs.
+ROBUST_SCENARIOS = ("square2_below_lh", "stairs2_above_lh", "stairs15")
+#: The load step of a robustness run comes this long after the start (plate at rest).
+ROBUST_LOAD_AT_S = 0.05
+
+
+def run_robust(
+    n: int,
+    controllers: list[str],
+    params: ThrottleParams,
+    art: ControllerArtifact | None,
+    seed0: int = 0,
+) -> dict[str, Any]:
+    """N seeded plant draws (``sil.robust``) with a +-20 % M_C load step each, on
+    ROBUST_SCENARIOS; the time-optimal controller runs with the m_L state on. Returns the worst
+    figures per controller and the per-draw rows."""
+    from sil.robust import draw_load, draw_plant
+    from sil.scenarios import SCENARIOS
+
+    p_tom = params.replace("ukf", load_state=True)
+    ctrl: dict[str, Any] = {}
+    for name in controllers:
+        ctrl.update(make_controllers([name], art, p_tom if name == "tom" else params))
+    rows: list[dict[str, Any]] = []
+    for i in range(n):
+        plant = draw_plant(params, seed0 + i)
+        m_L = draw_load(params, seed0 + i)
+        for sc_name in ROBUST_SCENARIOS:
+            sc = SCENARIOS[sc_name]
+            for name, c in ctrl.items():
+                res = run_one(name, c, sc, params, plant, None, m_L, ROBUST_LOAD_AT_S)
+                s = res.summary()
+                rows.append({"draw": i, "m_L_Nm": m_L, **s})
+    worst: dict[str, Any] = {}
+    lim = params.limits
+    for name in ctrl:
+        mine = [r for r in rows if r["controller"] == name]
+        worst[name] = {
+            "worst_settling_ms": max(r["worst_settling_ms"] for r in mine),
+            "worst_overshoot_deg": max(r["worst_overshoot_deg"] for r in mine),
+            "current_excess": max(r["max_current_A"] for r in mine) / lim.i_a_max_A - 1.0,
+            "speed_excess": max(r["max_omega_rad_s"] for r in mine) / lim.omega_max_rad_s - 1.0,
+            "fallback_samples": sum(r["fallback_samples"] for r in mine),
+        }
+    return {"draws": n, "worst": worst, "rows": rows}

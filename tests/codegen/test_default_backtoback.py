@@ -1,0 +1,43 @@
+"""Back-to-back of the DEFAULT law (the full synthesis CI runs once): the generated C, its
+bit-exact model and the float reference law on ~10 000 states in the categories of
+etcgen.codegen.law_vectors (the 100 000-state run is benchmarks/bench_law.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from etcgen.codegen.law_vectors import CATEGORIES, law_states
+from etcgen.synthesis.artifact import ControllerArtifact
+
+from .conftest import Emitted, _emitted, assert_refines_reference
+
+LEVEL_DIFF_SHARE = 0.001  # on uniform in-set states (issue 4)
+
+
+@pytest.fixture(scope="module")
+def default_law(
+    default_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory
+) -> Emitted:
+    return _emitted(default_artifact, tmp_path_factory.mktemp("default_law"), "fixed")
+
+
+@pytest.fixture(scope="module")
+def default_states(default_artifact: ControllerArtifact) -> tuple[np.ndarray, np.ndarray]:
+    S = law_states(default_artifact, np.random.default_rng(11), per_region=5, n_other=400)
+    X = np.vstack([S[c] for c in CATEGORIES]).astype(np.float32).astype(np.float64)
+    cat = np.concatenate([np.full(S[c].shape[0], i) for i, c in enumerate(CATEGORIES)])
+    return X, cat
+
+
+def test_default_c_law_equals_model_and_refines_the_reference(
+    default_law: Emitted,
+    default_artifact: ControllerArtifact,
+    default_states: tuple[np.ndarray, np.ndarray],
+) -> None:
+    X, cat = default_states
+    assert X.shape[0] >= 10000
+    c, m = default_law.c_law(X), default_law.model(X)
+    same = (c.level == m.level) & (c.region == m.region) & (c.du == m.du)
+    assert same.all(), f"C != bit-exact model on {int((~same).sum())} states"
+    assert_refines_reference(default_artifact, X, cat, c, LEVEL_DIFF_SHARE, "default")

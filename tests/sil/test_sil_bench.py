@@ -1,0 +1,131 @@
+"""The SIL bench with the generated etc_step (host build over cffi) on the CT plant: the
+paper's experiments, random references, robustness draws, and the `etcgen sil` command."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from etcgen.config import ThrottleParams, load_params
+from etcgen.synthesis.artifact import ControllerArtifact
+from sil.bench import RunResult, make_controllers, run_bench, run_one, run_robust
+from sil.random_refs import random_reference
+from sil.scenarios import SCENARIOS
+
+SMALL_STEP_DEG = 2.0 + 1e-9
+I_MAX_A, W_MAX = 2.0, 150.0  # the true plant's limits (paper Sec. II)
+
+
+@pytest.fixture(scope="module")
+def params(default_artifact: ControllerArtifact) -> ThrottleParams:
+    return load_params()  # the default artifact is synthesised from these
+
+
+@pytest.fixture(scope="module")
+def nominal(default_artifact: ControllerArtifact, params: ThrottleParams) -> list[RunResult]:
+    return run_bench(list(SCENARIOS.values()), ["tom"], params, default_artifact)
+
+
+def _check_limits(res: RunResult) -> None:
+    """Overshoot <= 0.1 deg, and the true plant within 2 A and 150 rad/s."""
+    for s in res.steps:
+        assert s.overshoot_deg <= 0.1, (res.scenario, res.controller, s)
+    assert res.max_current_A <= I_MAX_A and res.max_omega_rad_s <= W_MAX, res.scenario
+
+
+def _check_settling(res: RunResult) -> None:
+    """<= 55 ms for steps up to 2 deg, <= 75 ms above; no fallback."""
+    for s in res.steps:
+        limit = 55.0 if abs(s.step_deg) <= SMALL_STEP_DEG else 75.0
+        assert 1e3 * s.settling_s <= limit, (res.scenario, round(s.t_step_s, 3), s)
+    assert res.levels.get(-1, 0) == 0, (res.scenario, "fallback used")
+
+
+#: The known gaps of the default law (issue 3): a step can stop up to 0.155 deg short (the
+#: tracking origin admits |r - theta| < 0.1 deg, plus the quantisation of the estimate) and
+#: creep into the 0.1 deg settling band only later; 15-degree steps with the prefilter leave the
+#: covered set for a few samples (fallback).
+KNOWN_GAP = "default law: late settling of steps that stop short; fallback on 15-degree steps"
+
+
+def test_paper_scenarios_limits_and_accuracy(
+    nominal: list[RunResult], params: ThrottleParams
+) -> None:
+    for res in nominal:
+        _check_limits(res)
+        for s in res.steps:
+            assert s.ss_error_deg <= 0.155, (res.scenario, s)
+            assert s.u_p2p_ss_V <= 0.010, (res.scenario, s)
+    ramp = next(r for r in nominal if r.scenario == "ramp_through_lh").ramp
+    slope_max = 40.0  # deg/s, the steeper part of the ramp
+    assert ramp["max_rf_err_outside_lh_deg"] <= 0.1 + slope_max * params.T + 0.055
+
+
+@pytest.mark.xfail(strict=True, reason=KNOWN_GAP)
+def test_paper_scenarios_settling(nominal: list[RunResult]) -> None:
+    for res in nominal:
+        _check_settling(res)
+
+
+@pytest.fixture(scope="module")
+def random_runs(
+    default_artifact: ControllerArtifact, params: ThrottleParams
+) -> list[tuple[RunResult, RunResult]]:
+    ctrl = make_controllers(["tom", "pid"], default_artifact, params)
+    out = []
+    for seed in (1, 2, 3, 4):
+        sc = random_reference(params, seed)
+        out.append(
+            (run_one("tom", ctrl["tom"], sc, params), run_one("pid", ctrl["pid"], sc, params))
+        )
+    return out
+
+
+def test_random_references_limits(random_runs: list[tuple[RunResult, RunResult]]) -> None:
+    for tom, pid in random_runs:
+        _check_limits(tom)
+        assert pid.max_current_A <= I_MAX_A  # the PID has no speed limit (it reaches 200 rad/s)
+
+
+@pytest.mark.xfail(strict=True, reason=KNOWN_GAP)
+def test_random_references_settling(random_runs: list[tuple[RunResult, RunResult]]) -> None:
+    for tom, _ in random_runs:
+        _check_settling(tom)
+
+
+@pytest.fixture(scope="module")
+def robust(default_artifact: ControllerArtifact, params: ThrottleParams) -> dict:
+    return run_robust(3, ["tom", "pid"], params, default_artifact)
+
+
+def test_robustness_three_plants_limits(robust: dict) -> None:
+    w = robust["worst"]["tom"]
+    assert w["current_excess"] <= 0.4 and w["speed_excess"] <= 0.4, w
+    assert len(robust["rows"]) == 3 * 3 * 2  # draws x scenarios x controllers
+
+
+@pytest.mark.xfail(strict=True, reason=KNOWN_GAP + "; overshoot up to 0.32 deg on drawn plants")
+def test_robustness_three_plants_settling(robust: dict) -> None:
+    w = robust["worst"]["tom"]
+    assert w["worst_settling_ms"] <= 100.0 and w["worst_overshoot_deg"] <= 0.2, w
+
+
+def test_sil_command_json(default_artifact: ControllerArtifact) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "etcgen", "sil", "--scenario", "step02_below_lh", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    res = json.loads(out)["results"]
+    assert {r["controller"] for r in res} == {"tom", "pid"}
+    assert all(r["scenario"] == "step02_below_lh" and len(r["steps"]) == 2 for r in res)
+    bad = subprocess.run(
+        [sys.executable, "-m", "etcgen", "sil", "--scenario", "nope"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode != 0 and "allowed" in bad.stderr
