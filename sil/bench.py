@@ -8,6 +8,7 @@ with per-step metrics, ramp tracking, limits and the levels / fallbacks the law 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,9 +57,20 @@ class TomController:
         return u
 
 
+def _codegen_stamp() -> str:
+    """Hash of the code generator (templates and etcgen/codegen), so that cached sources are
+    emitted again when it changes."""
+    h = hashlib.sha256()
+    for d, pattern in ((ROOT / "templates", "*.j2"), (ROOT / "etcgen" / "codegen", "*.py")):
+        for f in sorted(d.glob(pattern)):
+            h.update(f.name.encode() + f.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def sources_for(art: ControllerArtifact, params: ThrottleParams) -> Path:
-    """Emitted sources of the artifact with the step parameters ``params`` (cached by both)."""
-    key = f"{art.digest()[:12]}-{params.hash()[:12]}"
+    """Emitted sources of the artifact with the step parameters ``params`` (cached by both and
+    by the code generator's own hash)."""
+    key = f"{art.digest()[:12]}-{params.hash()[:12]}-{_codegen_stamp()}"
     d = ROOT / "build" / "sil" / f"src-{key}"
     if not (d / "manifest.json").exists():
         emit(art, d, "fixed", params)
