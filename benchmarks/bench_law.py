@@ -104,9 +104,7 @@ def against_reference(
     Xi = v.aug.to_internal(X[got])
     du, lev = c.du[got], c.level[got]
     ok = v.constraints_ok(Xi, du)
-    succ = v.aug.step(Xi, du)
-    nxt = v.law(v.to_si(succ)).level
-    target = np.where(lev <= 1, v.in_xi(succ), (nxt >= 0) & (nxt <= lev - 1))
+    target = v.successor_in_target(Xi, du, lev)
     print(
         f"  feasibility of {int(got.sum())} C du: constraints violated {int((~ok).sum())}, "
         f"successor not in the level z-1 set {int((~target).sum())}"

@@ -79,6 +79,13 @@ class Verifier:
             out |= P.contains_points(X, XI_SLACK)
         return out
 
+    def successor_in_target(self, X: Array, du: Array, level: NDArray[Any]) -> NDArray[np.bool_]:
+        """For internal states X of law levels ``level`` >= 0 with inputs du: the DT successor
+        lies in the level z-1 set (X^I for z <= 1)."""
+        succ = self.aug.step(X, du)
+        nxt = self.law(self.to_si(succ)).level
+        return np.where(level <= 1, self.in_xi(succ), (nxt >= 0) & (nxt <= level - 1))
+
     def constraints_ok(self, X: Array, du: Array) -> NDArray[np.bool_]:
         """Sec. IV-A constraints (design limits) for internal states X and inputs du."""
         p, m = self.aug.params, self.aug.params.motor

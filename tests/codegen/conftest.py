@@ -107,7 +107,5 @@ def assert_refines_reference(
     Xi = v.aug.to_internal(X[got])
     du, lev = c.du[got], c.level[got]
     ok = v.constraints_ok(Xi, du)
-    succ = v.aug.step(Xi, du)
-    nxt = v.law(v.to_si(succ)).level
-    in_target = np.where(lev <= 1, v.in_xi(succ), (nxt >= 0) & (nxt <= lev - 1))
+    in_target = v.successor_in_target(Xi, du, lev)
     assert (ok & in_target).all(), f"{label}: {int((~(ok & in_target)).sum())} infeasible C du"
