@@ -73,6 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--controller", metavar="FILE", default=None, help="artifact (default: synth)")
     e.add_argument("--out", metavar="DIR", default="build/etc_sources", help="source directory")
     e.add_argument("--numeric", choices=("fixed", "float"), default="fixed")
+    e.add_argument(
+        "--tests",
+        action="store_true",
+        help="also the verification kit in DIR/tests: back-to-back vectors, C runner, coverage",
+    )
     _synthesis_options(e)
     e.set_defaults(func=cmd_emit)
 
@@ -100,6 +105,14 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--robust", type=int, default=0, metavar="N", help="N seeded plant draws with load steps"
     )
+    b.add_argument(
+        "--faults",
+        nargs="?",
+        const="all",
+        default=None,
+        metavar="CASE",
+        help="fault cases (sil/faults.py: outliers, noise, stuck_sensor, supply_drop, power_loss)",
+    )
     _synthesis_options(b)
     b.set_defaults(func=cmd_sil)
 
@@ -113,11 +126,56 @@ def build_parser() -> argparse.ArgumentParser:
         "--instructions-out",
         metavar="FILE",
         default="build/pil/instructions.json",
-        help="worst instructions per step, for etcgen check --instructions FILE",
+        help="worst-case file (scenarios, adversarial states, static bound, size, stack), "
+        "for etcgen check --instructions FILE",
+    )
+    f.add_argument(
+        "--adversarial",
+        type=int,
+        default=400,
+        metavar="N",
+        help="adversarial states per kind through etc_law and etc_step (tom)",
+    )
+    f.add_argument(
+        "--refine-nodes",
+        type=int,
+        default=60,
+        metavar="N",
+        help="sub-cells per index leaf of the refined static bound",
     )
     _synthesis_options(f)
     f.set_defaults(func=cmd_pil)
+    _kit_parsers(sub)
+
+    rp = sub.add_parser("report", help="HTML page: the SIL bench next to the paper's figures")
+    _common(rp)
+    rp.add_argument("--out", metavar="DIR", default="build/report", help="output directory")
+    rp.add_argument("--artifact", metavar="FILE", default=None, help="artifact (default: synth)")
+    rp.add_argument("--robust", type=int, default=3, metavar="N", help="plant draws (0: none)")
+    _synthesis_options(rp)
+    rp.set_defaults(func=cmd_report)
     return ap
+
+
+def _kit_parsers(sub: Any) -> None:
+    """etcgen fuzz and etcgen misra (the verification kit, issue 8)."""
+    z = sub.add_parser("fuzz", help="libFuzzer campaign over etc_law / etc_step of emitted sources")
+    _common(z)
+    z.add_argument("--sources", metavar="DIR", default="build/etc_sources", help="emitted dir")
+    z.add_argument("--target", choices=("law", "step", "both"), default="both")
+    z.add_argument("--seconds", type=float, default=60.0, help="fuzzing time per target")
+    z.add_argument("--jobs", type=int, default=1, help="fuzzer processes per target")
+    z.add_argument("--seed", type=int, default=1, help="libFuzzer seed of the first process")
+    z.add_argument("--out", metavar="DIR", default="build/kit/fuzz", help="work dir (not DIR)")
+    z.add_argument("--controller", metavar="FILE", default=None, help="artifact for the seeds")
+    z.set_defaults(func=cmd_fuzz)
+
+    r = sub.add_parser("misra", help="MISRA C:2012 report (cppcheck) of emitted sources, firmware")
+    _common(r)
+    r.add_argument("--sources", metavar="DIR", default="build/etc_sources", help="emitted dir")
+    r.add_argument("--firmware", metavar="DIR", default="firmware", help="hand-written C ('' none)")
+    r.add_argument("--full", action="store_true", help="no table view of the large law tables")
+    r.set_defaults(func=cmd_misra)
 
 
 def _executor(args: argparse.Namespace) -> Any:
@@ -228,9 +286,13 @@ def cmd_emit(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     # only when --config is given: the artifact's own parameters otherwise)
     step_params = p if (args.config or not args.controller) else None
     try:
-        manifest = emit(art, Path(args.out), numeric=args.numeric, params=step_params)
+        manifest = emit(
+            art, Path(args.out), numeric=args.numeric, params=step_params, tests=args.tests
+        )
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
+    except RuntimeError as exc:  # the kit's build or back-to-back run (--tests); nothing written
+        raise ConfigError(f"--tests: {exc}") from exc
     out = {"out": args.out, "controller": str(path), "reused_controller": reused, **manifest}
     if not args.json:
         print(f"wrote {args.out} from {path} ({'cached' if reused else 'synthesised'})")
@@ -250,6 +312,15 @@ def _instructions(arg: str | None) -> int | None:
         return int(json.loads(path.read_text())["worst_instructions"])
     except (ValueError, KeyError, TypeError) as exc:
         raise ConfigError(f"--instructions {arg}: no integer 'worst_instructions' ({exc})") from exc
+
+
+def _worst_of(arg: str | None) -> dict[str, int]:
+    """The parts of a worst-case file's count (scenarios, adversarial, static bound), if any."""
+    if arg is None or arg.isdigit():
+        return {}
+    data = json.loads(Path(arg).read_text())
+    parts = data.get("worst_of", {}) if isinstance(data, dict) else {}
+    return {str(k): int(v) for k, v in parts.items()}
 
 
 def _prefilter(p: ThrottleParams, arg: str | None) -> ThrottleParams:
@@ -297,6 +368,8 @@ def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     art = _artifact(args, p) if "tom" in names else None
     if args.robust < 0:
         raise ConfigError(f"--robust {args.robust}: a number of draws >= 0")
+    if args.faults:
+        return _sil_faults(args, names, p, art)
     if args.robust:
         from sil.bench import run_robust
 
@@ -325,9 +398,34 @@ def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     return {"results": [r.summary() for r in results]}
 
 
+def _sil_faults(
+    args: argparse.Namespace, names: list[str], p: ThrottleParams, art: Any
+) -> dict[str, Any]:
+    from sil.faults import FAULTS, fault_table, run_faults
+
+    cases = list(FAULTS) if args.faults == "all" else [args.faults]
+    if cases[0] not in FAULTS:
+        raise ConfigError(f"--faults {args.faults}: unknown; allowed: {', '.join(FAULTS)}, all")
+    res = run_faults(names, art, p, cases)
+    if not args.json:
+        print(fault_table(res))
+    return {"faults": [{"case": r.case, **r.summary, **r.extra} for r in res]}
+
+
+def cmd_report(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
+    from sil.report import write_report
+
+    if args.robust < 0:
+        raise ConfigError(f"--robust {args.robust}: a number of draws >= 0")
+    data = write_report(_artifact(args, p), p, Path(args.out), args.robust)
+    if not args.json:
+        print(f"wrote {Path(args.out) / 'index.html'} ({len(data['plots'])} plots)")
+    return data
+
+
 def cmd_pil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     from sil.bench import sources_for
-    from sil.pil import run_pil, tools_available
+    from sil.pil import AdversarialSizes, run_pil, tools_available, worst_case_report
     from sil.scenarios import select
 
     if not tools_available():
@@ -336,25 +434,59 @@ def cmd_pil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
         scenarios = select(args.scenario)
     except KeyError as exc:
         raise ConfigError(f"--scenario: {exc.args[0]}") from exc
+    if args.adversarial < 1 or args.refine_nodes < 0:
+        raise ConfigError("--adversarial must be >= 1 and --refine-nodes >= 0")
     names = ["tom", "pid"] if args.controller == "both" else [args.controller]
-    src = sources_for(_artifact(args, p), p) if "tom" in names else None
-    out = run_pil(scenarios, names, p, src, Path(args.out))
+    out: dict[str, Any] = {"runs": []}
+    if "tom" in names:
+        art = _artifact(args, p)
+        sizes = AdversarialSizes(other=args.adversarial, refine_nodes=args.refine_nodes)
+        out = worst_case_report(p, art, sources_for(art, p), Path(args.out), scenarios, sizes)
+        out["runs"] = out["scenarios"]["runs"]
+    if "pid" in names:
+        pid = run_pil(scenarios, ["pid"], p, None, Path(args.out) / "pid")
+        out["runs"] = out["runs"] + pid["runs"]
+        out["pid_worst_instructions"] = pid["worst_instructions"]["pid"]
+        out.setdefault("worst_instructions", pid["worst_instructions"]["pid"])
     ins_file = Path(args.instructions_out)
     ins_file.parent.mkdir(parents=True, exist_ok=True)
-    worst = out["worst_instructions"].get("tom", max(out["worst_instructions"].values()))
-    ins_file.write_text(json.dumps({"worst_instructions": worst, **out}, indent=1) + "\n")
+    ins_file.write_text(json.dumps(out, indent=1) + "\n")
     if not args.json:
-        for r in out["runs"]:
-            settle = max((s["settling_s"] for s in r["steps"]), default=0.0)
-            print(
-                f"{r['scenario']:<18} {r['controller']:<4} worst settling {1e3 * settle:5.1f} ms, "
-                f"instructions per step median {r['instructions_median']:.0f}, "
-                f"worst {r['instructions_worst']}"
-            )
-        for mcu, by in out["worst_ms_at_mcu"].items():
-            print(f"  {mcu}: " + ", ".join(f"{n} {ms:.3f} ms" for n, ms in by.items()))
+        print(_pil_text(out))
         print(f"wrote {ins_file} (etcgen check --instructions {ins_file})")
     return out
+
+
+def _pil_text(out: dict[str, Any]) -> str:
+    lines = []
+    for r in out["runs"]:
+        settle = max((s["settling_s"] for s in r["steps"]), default=0.0)
+        lines.append(
+            f"{r['scenario']:<18} {r['controller']:<4} worst settling {1e3 * settle:5.1f} ms, "
+            f"instructions per step median {r['instructions_median']:.0f}, "
+            f"worst {r['instructions_worst']}"
+        )
+    if "worst_of" in out:
+        adv = out["adversarial"]
+        w = out["worst_of"]
+        lines.append(
+            f"etc_step worst: scenarios {w['scenario_worst']}, adversarial {w['adversarial_worst']}"
+            f", static bound {w['static_bound']} (etc_law {out['static_bound']['etc_law']}); "
+            f"adversarial etc_law median {adv['etc_law']['all']['median']:.0f}, worst "
+            f"{adv['etc_law']['all']['worst']}"
+        )
+        size, st = out["size"], out["stack"]
+        lines.append(
+            f"image flash {size['image']['flash']} B, RAM {size['image']['ram']} B; controller "
+            f"flash {size['controller']['flash']} B, RAM {size['controller']['ram']} B; stack of "
+            f"etc_step {st['bytes']} B ({'ok' if st['fits'] else 'OVER or unbounded'})"
+        )
+        for mcu, v in out["at_mcu"].items():
+            ok = "ok" if v["fits"] else "OVER BUDGET"
+            lines.append(
+                f"  {mcu}: {out['worst_instructions']} instructions = {v['ms']:.3f} ms ({ok})"
+            )
+    return "\n".join(lines)
 
 
 def cmd_check(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
@@ -369,8 +501,13 @@ def cmd_check(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     res = check(prof, fp.flash_bytes, fp.ram_bytes, _instructions(args.instructions))
     res["per_file"] = {k: {"flash": f, "ram": r} for k, (f, r) in fp.per_file.items()}
     res["opt"] = fp.opt
+    worst_of = _worst_of(args.instructions)
+    if worst_of:
+        res["time"]["worst_of"] = worst_of
     if not args.json:
         print(check_text(res))
+        if worst_of:
+            print("  the larger of " + ", ".join(f"{k} {v}" for k, v in worst_of.items()))
     res["exit_status"] = 1 if res["passed"] is False else 0
     return res
 
@@ -392,6 +529,68 @@ def cmd_verify(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
         print("PASSED" if res["passed"] else "FAILED")
     res["exit_status"] = 0 if res["passed"] else 1
     return res
+
+
+def _sources_dir(arg: str) -> Path:
+    src = Path(arg)
+    if not (src / "etc_controller.h").exists():
+        raise ConfigError(f"--sources {src}: not an emitted source directory (etcgen emit)")
+    return src
+
+
+def _seed_artifact(args: argparse.Namespace, p: ThrottleParams, src: Path) -> Any:
+    """The artifact of the emitted sources, for realistic seeds: --controller, or the cached
+    one of the config when its digest is the manifest's; None otherwise."""
+    from etcgen.synthesis.artifact import load
+    from etcgen.synthesis.controller import cache_path
+
+    if args.controller:
+        return load(Path(args.controller))
+    path, man = cache_path(p), src / "manifest.json"
+    if not (path.exists() and man.exists()):
+        return None
+    art = load(path)
+    return art if art.digest() == json.loads(man.read_text()).get("artifact_sha256") else None
+
+
+def cmd_fuzz(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
+    from etcgen.kit import fuzz
+
+    src = _sources_dir(args.sources)
+    if not fuzz.fuzzer_available():
+        raise ConfigError(f"{fuzz.CLANG} with libFuzzer (libclang-rt-14-dev) is not installed")
+    art = _seed_artifact(args, p, src)
+    try:
+        out = fuzz.run_campaign(
+            src,
+            args.target,
+            args.seconds,
+            Path(args.out),
+            art=art,
+            params=p,
+            jobs=args.jobs,
+            seed=args.seed,
+        )
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
+    if not args.json:
+        print(fuzz.summary_text(out))
+    return {**out, "exit_status": 0 if out["ok"] else 1}
+
+
+def cmd_misra(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
+    from etcgen.kit import misra
+
+    src = _sources_dir(args.sources)
+    if not misra.cppcheck_available():
+        raise ConfigError("cppcheck is not installed")
+    fw = Path(args.firmware) if args.firmware else None
+    if fw is not None and not fw.is_dir():
+        raise ConfigError(f"--firmware {fw}: no such directory")
+    out = misra.write_report(src, fw, full=args.full)
+    if not args.json:
+        print(misra.summary_text(out))
+    return {**out, "exit_status": 0 if out["ok"] else 1}
 
 
 def cmd_model(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:

@@ -149,6 +149,7 @@ class Ukf:
     model_error_deg: float = _num(0.0, 10.0, "deg")
     model_error_deg_per_rad_s: float = _num(0.0, 1.0, "deg per rad/s")
     gate_sigma: float = _num(1.0, 100.0, "standard deviations")
+    gate_reacquire: int = _num(1, 1000, "consecutive gated samples")
     switch_subdivisions: int = _num(1, 8, "sub-intervals per sample")
 
 
@@ -357,6 +358,18 @@ def params_from_dict(data: dict[str, Any]) -> ThrottleParams:
     params = ThrottleParams(**sections)
     _check_physics(params)
     return params
+
+
+def stored_params(data: dict[str, Any]) -> ThrottleParams:
+    """Parameters stored by an earlier run (an artifact's ``meta["params"]``): fields added since
+    to the sections the synthesis does not read (estimator, prefilter, sensor, load) take the
+    shipped default's values; the synthesis sections must be complete."""
+    default = load_params().to_dict()
+    merged = {
+        name: dict(data.get(name, {})) if name in SYNTHESIS_SECTIONS else sec | data.get(name, {})
+        for name, sec in default.items()
+    }
+    return params_from_dict(merged)
 
 
 def _build_section(name: str, cls: type, raw: dict[str, Any]) -> Any:

@@ -148,8 +148,11 @@ def run_one(
     sensor: AngleSensor | None = None,
     m_L_Nm: float = 0.0,
     load_from_s: float = 0.0,
+    power_loss_from_s: float | None = None,
 ) -> RunResult:
-    rec = run(controller, scenario, params, plant_params, sensor, m_L_Nm, load_from_s)
+    rec = run(
+        controller, scenario, params, plant_params, sensor, m_L_Nm, load_from_s, power_loss_from_s
+    )
     levels: dict[int, int] = {}
     r_f = np.zeros(0)
     step_us = (0.0, 0.0)
@@ -236,6 +239,23 @@ ROBUST_SCENARIOS = ("square2_below_lh", "stairs2_above_lh", "stairs15")
 ROBUST_LOAD_AT_S = 0.05
 
 
+def robust_params(params: ThrottleParams) -> ThrottleParams:
+    """The time-optimal controller's parameters off the nominal plant: the UKF's m_L state on
+    (it takes up a load torque and any steady torque error of the model)."""
+    return params.replace("ukf", load_state=True)
+
+
+def robust_controllers(
+    controllers: list[str], art: ControllerArtifact | None, params: ThrottleParams
+) -> dict[str, Any]:
+    ctrl: dict[str, Any] = {}
+    for name in controllers:
+        ctrl.update(
+            make_controllers([name], art, robust_params(params) if name == "tom" else params)
+        )
+    return ctrl
+
+
 def run_robust(
     n: int,
     controllers: list[str],
@@ -249,10 +269,7 @@ def run_robust(
     from sil.robust import draw_load, draw_plant
     from sil.scenarios import SCENARIOS
 
-    p_tom = params.replace("ukf", load_state=True)
-    ctrl: dict[str, Any] = {}
-    for name in controllers:
-        ctrl.update(make_controllers([name], art, p_tom if name == "tom" else params))
+    ctrl = robust_controllers(controllers, art, params)
     rows: list[dict[str, Any]] = []
     for i in range(n):
         plant = draw_plant(params, seed0 + i)

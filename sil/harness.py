@@ -48,9 +48,11 @@ def run(
     sensor: AngleSensor | None = None,
     m_L_Nm: float = 0.0,
     load_from_s: float = 0.0,
+    power_loss_from_s: float | None = None,
 ) -> Record:
     """Run ``scenario``; the plant may have other parameters than the design (robustness). The
-    load torque ``m_L_Nm`` acts from ``load_from_s`` on (a load step; 0: from the start)."""
+    load torque ``m_L_Nm`` acts from ``load_from_s`` on (a load step; 0: from the start). From
+    ``power_loss_from_s`` on the motor gets 0 V whatever the controller asks (a power loss)."""
     pp = params if plant_params is None else plant_params
     r = scenario.reference(params.T)
     plant = ThrottlePlant(pp)
@@ -63,6 +65,8 @@ def run(
         if k > 0:
             meas = sensor.read(plant.theta_deg)
         u = controller.step(meas, float(ref))
+        if power_loss_from_s is not None and k * params.T >= power_loss_from_s:
+            u = 0.0
         rec["th"].append(plant.theta_deg)
         rec["meas"].append(meas)
         rec["w"].append(plant.omega_rad_s)

@@ -9,12 +9,23 @@ from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
-from etcgen.config import load_params
+from etcgen.config import ThrottleParams, load_params
 from etcgen.synthesis.artifact import ControllerArtifact
-from etcgen.synthesis.controller import cached_synthesis
+from etcgen.synthesis.controller import cached_synthesis, synthesize
 
 #: Worker processes for the default synthesis (CI has 2 cores).
 SYNTH_JOBS = 2
+
+
+@pytest.fixture(scope="session")
+def small_artifact() -> ControllerArtifact:
+    """A SMALL artifact for the code-generation and kit tests (2 levels, 25 regions per level,
+    ~10 s), synthesised once per session."""
+    return synthesize(small_params())[0]
+
+
+def small_params() -> ThrottleParams:
+    return load_params().replace("design", levels=2, level_cap=25, switch_subdivisions=1)
 
 
 @pytest.fixture(scope="session")

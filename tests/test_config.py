@@ -173,3 +173,17 @@ def test_cli_reports_bad_file_without_traceback(tmp_path: Path) -> None:
     assert r.returncode == 2
     assert "motor.J_kg_m2 = -1.0" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_stored_params_fill_new_estimator_fields_but_not_synthesis_ones() -> None:
+    """An artifact written before a field was added: the estimator / prefilter / sensor fields
+    come from the shipped default, a missing synthesis field is an error naming it."""
+    from etcgen.config import stored_params
+
+    full = load_params().to_dict()
+    old = {k: dict(v) for k, v in full.items()}
+    del old["ukf"]["gate_reacquire"]
+    assert stored_params(old) == load_params()
+    del old["limits"]["u_max_V"]
+    with pytest.raises(ConfigError, match=r"limits\.u_max_V"):
+        stored_params(old)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,7 @@ from etcgen.codegen.law_tables import STRICT_DELTA, LawTables, build_tables
 from etcgen.codegen.render import render, write_files
 from etcgen.codegen.step_c import step_sources
 from etcgen.codegen.ukf_c import ukf_sources
-from etcgen.config import ThrottleParams, params_from_dict
+from etcgen.config import ThrottleParams, stored_params
 from etcgen.synthesis.artifact import ControllerArtifact
 
 MANIFEST = "manifest.json"
@@ -41,8 +42,8 @@ def _params(art: ControllerArtifact, params: ThrottleParams | None) -> ThrottleP
     synthesis sections equal the artifact's (the estimator, prefilter, sensor range and load
     sections may differ: the law does not depend on them)."""
     if params is None:
-        return params_from_dict(art.meta["params"])
-    theirs = params_from_dict(art.meta["params"]).synthesis_dict()
+        return stored_params(art.meta["params"])
+    theirs = stored_params(art.meta["params"]).synthesis_dict()
     differ = [name for name, d in params.synthesis_dict().items() if d != theirs[name]]
     if differ:
         raise ValueError(
@@ -96,13 +97,38 @@ def law_manifest(
     return out
 
 
+def _with_tests(
+    art: ControllerArtifact, t: LawTables, p: ThrottleParams, files: dict[str, str]
+) -> dict[str, Any]:
+    """Add the back-to-back vectors and runner (``tests/``) to ``files``, measure their
+    structural coverage of the generated C in a staging directory and add its report
+    (``tests/coverage.md``); returns the manifest's ``tests`` section."""
+    from etcgen.kit import coverage, runner
+
+    test_files, section = runner.test_sources(art, t, p)
+    files.update(test_files)
+    with tempfile.TemporaryDirectory(prefix="etc_emit_") as d:
+        write_files(Path(d), files)
+        cov = coverage.measure(Path(d))
+    files[f"{runner.TESTS_DIR}/coverage.md"] = coverage.report_text(cov)
+    section["coverage"] = {
+        name: {k: c[k] for k in ("lines", "branches", "line_pct", "branch_pct")}
+        | {"uncovered": len(c["uncovered"]), "unexplained": len(coverage.unexplained({name: c}))}
+        for name, c in sorted(cov.items())
+    }
+    return section
+
+
 def emit(
     art: ControllerArtifact,
     out_dir: str | Path,
     numeric: str = "fixed",
     params: ThrottleParams | None = None,
+    tests: bool = False,
 ) -> dict[str, Any]:
-    """Write the source directory of ``art`` into ``out_dir``; returns the manifest."""
+    """Write the source directory of ``art`` into ``out_dir``; returns the manifest. With
+    ``tests`` also the verification kit: back-to-back vectors, the C runner and the coverage
+    report (``tests/``, see :mod:`etcgen.kit`)."""
     p = _params(art, params)
     t = build_tables(art, numeric)
     files, layout = law_sources(art, t, with_step=True)
@@ -114,10 +140,25 @@ def emit(
         summary=f"Example caller of etc_law ({t.numeric}).",
         example_xbar=example_state(art),
     )
+    test_section = _with_tests(art, t, p, files) if tests else None
     manifest = law_manifest(art, t, layout, files)
+    manifest["step_param_hash"] = p.hash()  # the UKF / step / prefilter parameters
+    if test_section is not None:
+        manifest["tests"] = test_section
     files[MANIFEST] = json.dumps(manifest, indent=1, sort_keys=True) + "\n"
     write_files(Path(out_dir), files)
+    if not tests:
+        _remove_stale_tests(Path(out_dir))
     return manifest
+
+
+def _remove_stale_tests(out: Path) -> None:
+    """Drop the kit files of an earlier ``emit(tests=True)`` into the same directory: their
+    vectors belong to the earlier law."""
+    from etcgen.kit.runner import KIT_FILES, TESTS_DIR
+
+    for name in KIT_FILES:
+        (out / TESTS_DIR / name).unlink(missing_ok=True)
 
 
 def footprint_text(manifest: dict[str, Any]) -> str:
@@ -141,7 +182,20 @@ def footprint_text(manifest: dict[str, Any]) -> str:
         f"index: k-d trees of {ix['nodes']} nodes, {ix['leaves']} leaves, {ix['entries']} "
         f"entries; box test order {'/'.join(ix['box_order'])}; largest candidate list "
         f"{ix['largest_candidate_list']}, static worst case {ix['worst_case_candidates']} "
-        f"candidates / {ix['worst_case_rows']} rows per call"
+        f"candidates / {ix['worst_case_rows']} rows per call "
+        f"(~{ix['static_bound']['instructions']} Cortex-M4 instructions)"
     )
     lines.append(f"sources: {len(m['files'])} files, {m['source_bytes']} bytes")
+    if "tests" in m:
+        ts = m["tests"]
+        n_law, n_step = sum(ts["law_vectors"].values()), sum(ts["step_sequences"].values())
+        lines.append(
+            f"tests: {n_law} etc_law vectors, {len(ts['step_sequences'])} etc_step sequences "
+            f"({n_step} samples); coverage by them (lines / branches):"
+        )
+        for name, c in ts["coverage"].items():
+            lines.append(
+                f"  {name:<12} {c['line_pct']:6.2f} % / {c['branch_pct']:6.2f} %, "
+                f"{c['uncovered']} uncovered ({c['unexplained']} without a reason)"
+            )
     return "\n".join(lines)

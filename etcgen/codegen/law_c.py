@@ -151,6 +151,12 @@ def polytope_tables(t: LawTables) -> list[CTable]:
         _unsigned("etc_own_first", s.own_first, "own hyperplanes of polytope k: first[k] .."),
         _unsigned("etc_shared_first", s.shared_first, "shared rows of polytope k in etc_shared"),
         _unsigned("etc_shared", s.shared_refs, "hyperplanes a polytope shares with earlier ones"),
+        _unsigned(
+            "etc_row_own",
+            np.packbits(s.own_mask, bitorder="little"),
+            "per row reference (early-exit order): 1 own row, 0 the next shared one",
+            ctype="uint8_t",
+        ),
         _unsigned("etc_reg_box", ix.region_box, "box of p per region", 2 * NP, "uint16_t"),
         _unsigned("etc_xi_box", ix.xi_box, "box of p per X^I piece", 2 * NP, "uint16_t"),
     ]

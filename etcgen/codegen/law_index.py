@@ -17,11 +17,19 @@ search order, so ties are never reordered. ``LawModel(full_scan=True)`` checks t
 Tree construction is greedy and best-first: the largest leaf (more than LEAF_MAX polytopes) takes
 the split (axis, threshold at a box edge) with the smallest max(left, right) + DUP_WEIGHT (left +
 right - n), as long as it makes progress, the depth stays within MAX_DEPTH and the set's list
-entries within ENTRY_FACTOR per polytope (the flash cost of the duplicates).
+entries within ENTRY_FACTOR per polytope (the flash cost of the duplicates). Then every list
+keeps only the polytopes that meet the leaf's cell (``prune_leaves``: one LP per entry, on the
+cell widened by 2 quanta and BOX_PAD): a state of the cell is never accepted by the others.
+
+``LawIndex.stats()`` reports the static worst case of one call (``law_cost.static_bound``): per
+set the leaf whose listed boxes (all tested) plus the rows of the boxes sharing its heaviest
+point (an exact maximum-weight depth of the boxes clipped to the cell) cost the most, summed
+over every set a call can search, in instructions at the measured ``law_cost.DEFAULT_COSTS``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -121,15 +129,27 @@ class LawIndex:
     box_perm: IntArray  # coordinates of p in the order the box test compares them
     region_box: NDArray[np.uint16]  # (R, NP, 2): lo, hi of (p + BOX_OFFSET) >> BOX_SHIFT
     xi_box: NDArray[np.uint16]  # (P, NP, 2), both in box_perm order
+    qmax: IntArray  # |q_j| <= qmax_j for every good input
 
     def stats(self) -> dict[str, Any]:
+        """Tree figures and the static worst case of one call (``law_cost.static_bound``):
+        every listed box of the visited leaves tested, the rows of the boxes that share the
+        heaviest point of the leaf's cell evaluated in full; instructions at the measured
+        ``law_cost.DEFAULT_COSTS``. ``crude_rows``: all rows of all listed candidates."""
+        from etcgen.codegen.law_cost import DEFAULT_COSTS, static_bound
+
         per = [g.stats() for g in self.sets]
+        bound = static_bound(self, self.qmax, DEFAULT_COSTS)
+        for s, b in zip(per, bound["per_set"], strict=True):
+            s["heaviest_point_rows"] = b["max_counts"]["rows"]
         return {
             "per_set": per,
             "box_order": [P_NAMES[a] for a in self.box_perm],
             "largest_candidate_list": max(s["max_candidates"] for s in per),
-            "worst_case_candidates": int(sum(s["max_candidates"] for s in per)),
-            "worst_case_rows": int(sum(s["max_rows"] for s in per)),
+            "worst_case_candidates": bound["counts"]["candidates"],
+            "worst_case_rows": bound["counts"]["rows"],
+            "crude_rows": int(sum(s["max_rows"] for s in per)),
+            "static_bound": {k: bound[k] for k in ("instructions", "counts", "costs")},
             "nodes": int(sum(s["nodes"] for s in per)),
             "leaves": int(sum(s["leaves"] for s in per)),
             "entries": int(sum(s["entries"] for s in per)),
@@ -290,6 +310,67 @@ def tree_set(name: str, items: IntArray, rows: IntArray, R: IntArray) -> TreeSet
     )
 
 
+#: p-ranges of a cell before any threshold: wider than any p (|q| < 2^31).
+_P_INF = 2**40
+
+
+def leaf_cells(g: TreeSet) -> IntArray:
+    """(leaves, NP, 2) inclusive p-ranges of the cell of every leaf of the tree."""
+    out = np.zeros((g.n_leaves, NP, 2), dtype=np.int64)
+    stack = [(int(g.root), np.tile(np.array([-_P_INF, _P_INF], dtype=np.int64), (NP, 1)))]
+    while stack:
+        node, rng = stack.pop()
+        if node < 0:
+            out[-node - 1] = rng
+            continue
+        a, thr = int(g.axis[node]), int(g.thr[node])
+        left, right = rng.copy(), rng.copy()
+        left[a, 1] = min(left[a, 1], thr - 1)  # p[a] < thr
+        right[a, 0] = max(right[a, 0], thr)
+        stack += [(int(g.child[node, 0]), left), (int(g.child[node, 1]), right)]
+    return out
+
+
+def _cell_rows(cell: IntArray, quant: Quantizer, dim: int) -> tuple[NDArray[np.float64], ...]:
+    """(E, e): E z <= e holds for every internal point z (dim >= NXB) whose quantisation lies
+    in the cell, widened by 2 quanta and BOX_PAD (q = trunc(x 2^e) - Z errs by < 1 quantum)."""
+    qmax = quant.qmax.astype(np.int64)
+    lo = np.maximum(cell[:NXB, 0], -qmax).astype(float)
+    hi = np.minimum(cell[:NXB, 1], qmax).astype(float)
+    pm = float(qmax[I_TH] + qmax[I_R])
+    plo, phi = max(float(cell[NXB, 0]), -pm), min(float(cell[NXB, 1]), pm)
+    ulp = np.ldexp(1.0, -quant.exp.astype(int))
+    xlo = (lo + quant.zero - 2) * ulp * quant.scale
+    xhi = (hi + quant.zero + 2) * ulp * quant.scale
+    elo, ehi = (plo - 2) * ulp[I_TH] * quant.scale[I_TH], (phi + 2) * ulp[I_TH] * quant.scale[I_TH]
+    E = np.zeros((2 * NXB + 2, dim))
+    e = np.zeros(2 * NXB + 2)
+    for j in range(NXB):
+        E[2 * j, j], e[2 * j] = 1.0, xhi[j] + BOX_PAD * (1 + abs(xhi[j]))
+        E[2 * j + 1, j], e[2 * j + 1] = -1.0, -xlo[j] + BOX_PAD * (1 + abs(xlo[j]))
+    E[-2, I_R], E[-2, I_TH], e[-2] = 1.0, -1.0, ehi + BOX_PAD * (1 + abs(ehi))
+    E[-1, I_R], E[-1, I_TH], e[-1] = -1.0, 1.0, -elo + BOX_PAD * (1 + abs(elo))
+    return E, e
+
+
+def prune_leaves(g: TreeSet, polys: list[Polytope], quant: Quantizer) -> TreeSet:
+    """The tree with every leaf list reduced to the polytopes that meet its (widened) cell;
+    ``polys`` by global id. Only a certified infeasible LP removes an entry."""
+    cells = leaf_cells(g)
+    start, keep = [0], []
+    for leaf in range(g.n_leaves):
+        for k in g.leaf_items[g.leaf_start[leaf] : g.leaf_start[leaf + 1]].tolist():
+            P = polys[int(k)]
+            E, e = _cell_rows(cells[leaf], quant, P.dim)
+            res = ReusableLP(np.vstack([P.A, E]), np.concatenate([P.b, e])).solve(np.zeros(P.dim))
+            if res.status is not LPStatus.INFEASIBLE:
+                keep.append(int(k))
+        start.append(len(keep))
+    return dataclasses.replace(
+        g, leaf_start=np.array(start, dtype=np.int64), leaf_items=np.array(keep, dtype=np.int64)
+    )
+
+
 def build_index(
     quant: Quantizer,
     region_boxes: NDArray[np.float64],
@@ -297,13 +378,17 @@ def build_index(
     region_rows: IntArray,
     xi_rows: IntArray,
     region_level: NDArray[Any],
+    polys: tuple[list[Polytope], list[Polytope]] | None = None,
 ) -> LawIndex:
-    """Set 0: X^I pieces; set 1 + z: regions of level z (artifact order = search order)."""
+    """Set 0: X^I pieces; set 1 + z: regions of level z (artifact order = search order).
+    With ``polys`` (the regions, the X^I pieces) the leaf lists are pruned (``prune_leaves``)."""
     Rr = quantised_ranges(region_boxes, quant)
     Rx = quantised_ranges(xi_boxes, quant)
     sets = [tree_set("X^I", np.arange(Rx.shape[0], dtype=np.int64), xi_rows, Rx)]
     for z in range(int(region_level.max(initial=0)) + 1):
         ks = np.flatnonzero(region_level == z).astype(np.int64)
         sets.append(tree_set(f"level {z}", ks, region_rows[ks], Rr[ks]))
+    if polys is not None:
+        sets = [prune_leaves(g, polys[0 if i else 1], quant) for i, g in enumerate(sets)]
     perm = box_order(np.concatenate([Rr, Rx]))
-    return LawIndex(tuple(sets), perm, _box16(Rr, perm), _box16(Rx, perm))
+    return LawIndex(tuple(sets), perm, _box16(Rr, perm), _box16(Rx, perm), quant.qmax.copy())

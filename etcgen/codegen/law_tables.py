@@ -495,8 +495,9 @@ class RowStore:
     refs: IntArray  # hyperplane index per stored row reference
     reg_first: IntArray  # (R + 1,) into refs
     xi_first: IntArray  # (P + 1,) into refs (after the regions')
-    #: (R + P + 1,) or empty: after ``own_blocks``, polytope k's own rows are the hyperplanes
-    #: own_first[k] .. own_first[k+1]-1 and lead its references; the rest are shared.
+    #: (R + P + 1,) or empty: after ``own_blocks``, polytope k's own rows (those it is the first
+    #: to use) are the hyperplanes own_first[k] .. own_first[k+1]-1; its references keep the
+    #: early-exit order, own and shared rows interleaved (``own_mask``).
     own_first: IntArray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def polytope_refs(self, xi: bool, k: int) -> IntArray:
@@ -509,15 +510,18 @@ class RowStore:
         return np.concatenate([self.reg_first, self.xi_first[1:]])
 
     @property
+    def own_mask(self) -> NDArray[np.bool_]:
+        """Per reference: an own row of its polytope (numbered from own_first[k] on; a shared
+        row was first used by an earlier polytope, so its number is below own_first[k])."""
+        if self.own_first.size == 0:
+            return np.zeros(self.refs.size, dtype=bool)
+        poly = np.repeat(np.arange(self.bounds.size - 1), np.diff(self.bounds))
+        return self.refs >= self.own_first[poly]
+
+    @property
     def shared_refs(self) -> IntArray:
         """The references that are not own rows (all of them before ``own_blocks``)."""
-        if self.own_first.size == 0:
-            return self.refs
-        b, o = self.bounds, self.own_first
-        keep = np.ones(self.refs.size, dtype=bool)
-        for k in range(b.size - 1):
-            keep[b[k] : b[k] + o[k + 1] - o[k]] = False
-        return self.refs[keep]
+        return self.refs[~self.own_mask]
 
     @property
     def shared_first(self) -> IntArray:
@@ -527,13 +531,13 @@ class RowStore:
 
 def own_blocks(store: RowStore) -> tuple[RowStore, IntArray]:
     """Renumber the hyperplanes so that the rows each polytope is the first to use (its own
-    rows) get consecutive numbers and lead its reference list (early-exit order kept within
-    the own and the shared part); the C law then stores only the shared references. Returns
-    the store and perm (new hyperplane j is old row perm[j])."""
+    rows) get consecutive numbers, in the polytope's early-exit order; the references keep
+    that order, so the C law stores only the shared references and one bit per reference
+    (own or shared). Returns the store and perm (new hyperplane j is old row perm[j])."""
     b = store.bounds
     seen = np.zeros(store.rows.shape[0], dtype=bool)
     new_id = np.full(store.rows.shape[0], -1, dtype=np.int64)
-    own_first, parts, nxt = [0], [], 0
+    own_first, nxt = [0], 0
     for k in range(b.size - 1):
         hp = store.refs[b[k] : b[k + 1]]
         own = ~seen[hp]
@@ -541,12 +545,13 @@ def own_blocks(store: RowStore) -> tuple[RowStore, IntArray]:
         new_id[hp[own]] = np.arange(nxt, nxt + int(own.sum()))
         nxt += int(own.sum())
         own_first.append(nxt)
-        parts.append(np.concatenate([hp[own], hp[~own]]))
     assert nxt == store.rows.shape[0], "every stored row belongs to some polytope"
     perm = np.argsort(new_id, kind="stable")
-    refs = new_id[np.concatenate(parts)] if parts else store.refs
     out = dataclasses.replace(
-        store, rows=store.rows[perm], refs=refs, own_first=np.array(own_first, dtype=np.int64)
+        store,
+        rows=store.rows[perm],
+        refs=new_id[store.refs],
+        own_first=np.array(own_first, dtype=np.int64),
     )
     return out, perm
 
@@ -699,10 +704,8 @@ def _index(
     """Boxes (LPs), the early-exit row order and the trees."""
     from etcgen.codegen.law_index import build_index, projection_boxes
 
-    boxes = (
-        projection_boxes([art.region(k) for k in range(art.n_regions)]),
-        projection_boxes(art.xi_pieces()),
-    )
+    polys = ([art.region(k) for k in range(art.n_regions)], art.xi_pieces())
+    boxes = (projection_boxes(polys[0]), projection_boxes(polys[1]))
     store = ordered_store(store, forms, boxes, quant.scale, du_max)
     index = build_index(
         quant,
@@ -711,6 +714,7 @@ def _index(
         np.diff(store.reg_first),
         np.diff(store.xi_first),
         art.arrays["region_level"],
+        polys,
     )
     return store, index
 

@@ -88,11 +88,16 @@ def render(template: str, **context: Any) -> str:
 
 
 def write_files(out_dir: Path, files: dict[str, str]) -> list[Path]:
-    """Write all files or none: each is written to a temporary name, then renamed."""
+    """Write all files or none: each is written to a temporary name, then renamed. A name may
+    hold a subdirectory (``tests/etc_vectors.c``)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    tmp = {name: out_dir / f".{name}.tmp" for name in files}
+    tmp = {}
+    for name in files:
+        dest = out_dir / name
+        tmp[name] = dest.parent / f".{dest.name}.tmp"
     try:
         for name, text in sorted(files.items()):
+            tmp[name].parent.mkdir(parents=True, exist_ok=True)
             tmp[name].write_text(text)
     except OSError:
         for t in tmp.values():

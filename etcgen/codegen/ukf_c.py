@@ -35,6 +35,7 @@ def ukf_sources(p: ThrottleParams, model: PWAModel | None = None) -> dict[str, s
         "model_err0": p.ukf.model_error_deg,
         "model_err_w": p.ukf.model_error_deg_per_rad_s,
         "gate": p.ukf.gate_sigma,
+        "reacquire": p.ukf.gate_reacquire,
         "volt_per_mL": f.volt_per_Nm / p.design.m_f_scale,
         "jitter_rel": JITTER_REL,
     }

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from etcgen.codegen.law_model import LawModel
 from etcgen.codegen.law_tables import build_tables
-from etcgen.config import ThrottleParams, params_from_dict
+from etcgen.config import ThrottleParams, stored_params
 from etcgen.control.fallback import fallback_voltage
 from etcgen.control.prefilter import Prefilter
 from etcgen.estimation.ukf import ThrottleUKF
@@ -144,6 +144,6 @@ def artifact_step(
 ) -> ControlStep:
     """The Python etc_step of an artifact (its parameters unless ``params``), calling the
     bit-exact model of the generated C law by default."""
-    p = params_from_dict(art.meta["params"]) if params is None else params
+    p = stored_params(art.meta["params"]) if params is None else params
     box = art.meta["input_box_si"]
     return ControlStep(p, ArtifactLaw(art, numeric), np.array(box["lo"]), np.array(box["hi"]))

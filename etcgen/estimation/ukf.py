@@ -12,6 +12,11 @@ Robustness:
   includes a model-error term that grows with the estimated speed (the DT model errs by a few
   tenths of a degree per step while moving), so genuine motion is never gated out while an outlier
   at rest is;
+- re-acquisition: after ``gate_reacquire`` consecutive gated measurements the next finite one is
+  accepted whatever its innovation, with P0 added to the covariance: an outlier lasts a sample or
+  two, a longer disagreement means the estimate has lost the plate (a model error off the
+  nominal plant, a stuck reading that releases), and gating it for good would leave the law
+  steering a prediction;
 - the covariance is symmetrised after each update; the sigma-point square root is a Cholesky
   factor, retried once with a diagonal jitter; if that also fails, the covariance is reset to P0
   (the mean is kept) and the event is counted in ``cholesky_resets``.
@@ -64,6 +69,7 @@ class ThrottleUKF:
         self.R = params.sensor.quantum_deg**2 / 12.0 + params.sensor.noise_std_deg**2
         self.volt_per_Nm = params.volt_per_Nm  # m_L acts as this voltage offset per N m
         self.cholesky_resets = 0
+        self.gated_run = 0  # consecutive gated-out measurements
         #: DT dynamics of each sigma point at the last prediction (diagnostics: where F switches)
         self.last_dynamics = np.full(2 * self.n + 1, -1, dtype=np.int64)
         self.z = np.zeros(self.n)
@@ -77,6 +83,7 @@ class ThrottleUKF:
         self.z[1] = theta_meas_deg
         self.P = self.P0.copy()
         self.u_prev = u_prev
+        self.gated_run = 0
 
     @property
     def x_si(self) -> Array:
@@ -127,21 +134,27 @@ class ThrottleUKF:
         self.u_prev = u
 
     def update(self, theta_meas_deg: float) -> UpdateResult:
-        """Measurement update with one quantised angle (eq. 18: H = theta plus noise)."""
-        Z = self._sigma_points()
-        y = Z[:, 1]
-        y_mean = float(self.wm @ y)
-        dy = y - y_mean
-        dz = Z - self.wm @ Z
+        """Measurement update with one quantised angle (eq. 18: H = theta plus noise).
+
+        H is linear, so the unscented transform is exact without sigma points: the predicted
+        measurement is z_1, its spread P_11 and the cross covariance P e_1 (the weights sum to
+        one, the points are symmetric and 2 wc_i (n + lambda) = 1 for i > 0)."""
+        reacquire = self.gated_run >= self.p.ukf.gate_reacquire
+        if reacquire:
+            self.P = self.P + self.P0  # re-acquisition: accept, with a widened covariance
+        y_mean = float(self.z[1])
         model_err = self.p.ukf.model_error_deg + self.p.ukf.model_error_deg_per_rad_s * abs(
             float(self.z[0])
         )
-        S = float(self.wc @ (dy * dy)) + self.R + model_err**2
+        S = float(self.P[1, 1]) + self.R + model_err**2
         nu = theta_meas_deg - y_mean
         nis = abs(nu) / np.sqrt(S)
-        if not nis <= self.p.ukf.gate_sigma:  # also rejects NaN and inf
+        gate_ok = nis <= self.p.ukf.gate_sigma  # False for NaN and inf
+        if not (gate_ok or (reacquire and np.isfinite(nu))):
+            self.gated_run += 1
             return UpdateResult(False, float(nis))
-        C = dz.T @ (self.wc * dy)
+        self.gated_run = 0
+        C = self.P[:, 1].copy()
         K = C / S
         self.z = self.z + K * nu
         self.P = _sym(self.P - np.outer(K, K) * S)

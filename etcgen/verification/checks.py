@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.config import params_from_dict
+from etcgen.config import stored_params
 from etcgen.control.prefilter import Prefilter
 from etcgen.geometry import Polytope
 from etcgen.synthesis.artifact import ControllerArtifact
@@ -65,7 +65,7 @@ class Verifier:
     xi: list[Polytope] = field(init=False)
 
     def __post_init__(self) -> None:
-        self.aug = AugmentedSystem(params_from_dict(self.art.meta["params"]))
+        self.aug = AugmentedSystem(stored_params(self.art.meta["params"]))
         self.law = ReferenceLaw(self.art)
         self.xi = self.art.xi_pieces()
 

@@ -1,18 +1,20 @@
 #include "etc_pid.h"
 
-static float clampf(float x, float lo, float hi) { return x < lo ? lo : (x > hi ? hi : x); }
+static float clampf(float x, float lo, float hi) { return (x < lo) ? lo : ((x > hi) ? hi : x); }
 
 static int is_finite(float x) { return (x - x) == 0.0f; } /* false for NaN and +-inf */
 
-static float sign_dead(float x, float dead) { return x > dead ? 1.0f : (x < -dead ? -1.0f : 0.0f); }
+static float sign_dead(float x, float dead) {
+    return (x > dead) ? 1.0f : ((x < -dead) ? -1.0f : 0.0f);
+}
 
 /* Spring feedforward at angle th: the preload jump at theta_LH (interpolated over the band) plus
  * the slope of the segment, i.e. m_S(theta) turned into volts through eq. (8) at rest. */
 static float spring_ff(const etc_pid_params_t *p, float th) {
     float d = th - p->theta_lh_deg;
     float jump = clampf(d / p->lh_half_band_deg, -1.0f, 1.0f) * p->u_lh_V;
-    float slope = d >= 0.0f ? p->u_slope_above_V_per_deg : p->u_slope_below_V_per_deg;
-    return jump + slope * d;
+    float slope = (d >= 0.0f) ? p->u_slope_above_V_per_deg : p->u_slope_below_V_per_deg;
+    return jump + (slope * d);
 }
 
 void etc_pid_init(const etc_pid_params_t *p, etc_pid_state_t *s, float theta_meas_deg) {
@@ -31,22 +33,24 @@ float etc_pid_step(const etc_pid_params_t *p, etc_pid_state_t *s, float theta_me
     e = ref_deg - theta_meas_deg;
     /* derivative on the measurement, first-order filtered (backward Euler) */
     a = p->T_s / (p->td_filter_s + p->T_s);
-    s->d_filtered_deg_s += a * ((theta_meas_deg - s->theta_prev_deg) / p->T_s - s->d_filtered_deg_s);
+    s->d_filtered_deg_s +=
+        a * (((theta_meas_deg - s->theta_prev_deg) / p->T_s) - s->d_filtered_deg_s);
     s->theta_prev_deg = theta_meas_deg;
-    u_lin = p->kp_V_per_deg * (p->b_setpoint * ref_deg - theta_meas_deg)
-            - p->kd_V_s_per_deg * s->d_filtered_deg_s + s->integral_V;
-    u = u_lin + spring_ff(p, ref_deg) + p->u_friction_V * sign_dead(e, p->dead_zone_deg);
+    u_lin = ((p->kp_V_per_deg * ((p->b_setpoint * ref_deg) - theta_meas_deg)) -
+             (p->kd_V_s_per_deg * s->d_filtered_deg_s)) +
+            s->integral_V;
+    u = (u_lin + spring_ff(p, ref_deg)) + (p->u_friction_V * sign_dead(e, p->dead_zone_deg));
     /* current limit through eq. (8), with omega from the filtered derivative */
     omega = s->d_filtered_deg_s / p->deg_per_motor_rad;
-    u_lo = (-p->i_max_A * p->R_a_ohm + p->K_v_V_s_per_rad * omega) / p->K_ch;
-    u_hi = (p->i_max_A * p->R_a_ohm + p->K_v_V_s_per_rad * omega) / p->K_ch;
-    u_lo = u_lo > s->u_prev_V - p->du_max_V ? u_lo : s->u_prev_V - p->du_max_V;
-    u_hi = u_hi < s->u_prev_V + p->du_max_V ? u_hi : s->u_prev_V + p->du_max_V;
-    u_lo = u_lo > -p->u_max_V ? u_lo : -p->u_max_V;
-    u_hi = u_hi < p->u_max_V ? u_hi : p->u_max_V;
+    u_lo = ((-p->i_max_A * p->R_a_ohm) + (p->K_v_V_s_per_rad * omega)) / p->K_ch;
+    u_hi = ((p->i_max_A * p->R_a_ohm) + (p->K_v_V_s_per_rad * omega)) / p->K_ch;
+    u_lo = (u_lo > (s->u_prev_V - p->du_max_V)) ? u_lo : (s->u_prev_V - p->du_max_V);
+    u_hi = (u_hi < (s->u_prev_V + p->du_max_V)) ? u_hi : (s->u_prev_V + p->du_max_V);
+    u_lo = (u_lo > -p->u_max_V) ? u_lo : -p->u_max_V;
+    u_hi = (u_hi < p->u_max_V) ? u_hi : p->u_max_V;
     /* integrate only outside the dead zone and while not limited (anti-windup) */
-    if ((e > p->dead_zone_deg || e < -p->dead_zone_deg) && u > u_lo && u < u_hi) {
-        s->integral_V += p->ki_V_per_deg_s * p->T_s * e;
+    if (((e > p->dead_zone_deg) || (e < -p->dead_zone_deg)) && (u > u_lo) && (u < u_hi)) {
+        s->integral_V += (p->ki_V_per_deg_s * p->T_s) * e;
     }
     u = clampf(u, u_lo, u_hi);
     s->u_prev_V = u;

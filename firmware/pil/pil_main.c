@@ -5,8 +5,13 @@
  *   cmd 0x02 step  payload: float theta_meas_deg, float ref_deg
  *   cmd 0x03 init and cmd 0x04 step: the same for the time-optimal etc_step (built with
  *            -DETC_PIL_TOM and the emitted controller sources)
+ *   cmd 0x05 law   payload: float xbar[5]: etc_law alone on xbar (-DETC_PIL_TOM)
+ *   cmd 0x06 state step payload: float z[3] (UKF estimate, internal units), u_law, r_f,
+ *            theta_meas_deg, ref_deg: etc_init, the context set to these, then one etc_step
+ *            (only the etc_step is timed; -DETC_PIL_TOM)
  * Response : 0x5A, len, cmd, payload[len - 1], checksum
  *   step payload: float u_volt, int32 status, uint32 systick ticks spent in the step
+ *   (law: du_volt, status, ticks of the etc_law call)
  *   error (cmd 0xEE) payload: uint8 reason (1 checksum, 2 length, 3 unknown command,
  *                                           4 truncated: a byte missing for BYTE_TIMEOUT_TICKS)
  * The PID step runs the UKF update, the PID baseline and the UKF prediction (status: 1 if the
@@ -51,7 +56,10 @@ static int32_t rx_timeout(void) {
             return -1;
         }
     }
-    return (int32_t)(UART_DATA & 0xFFu);
+    {
+        uint32_t b = UART_DATA & 0xFFu;
+        return (int32_t)b;
+    }
 }
 
 static void tx(uint8_t b) {
@@ -76,17 +84,35 @@ static void send_error(uint8_t reason) { send(0xEEu, &reason, 1u); }
 
 static float get_f32(const uint8_t *p) {
     float v;
-    memcpy(&v, p, sizeof v);
+    (void)memcpy(&v, p, sizeof v);
     return v;
+}
+
+static uint32_t t_start;
+
+static void tic(void) {
+    SYST_CVR = 0u;
+    t_start = SYST_CVR;
+}
+
+static uint32_t toc(void) {
+    uint32_t t1 = SYST_CVR;
+    return (t_start - t1) & 0x00FFFFFFu; /* SysTick counts down */
+}
+
+static void send_result(uint8_t cmd, float u, int32_t status, uint32_t ticks) {
+    uint8_t out[12];
+    (void)memcpy(out, &u, 4);
+    (void)memcpy(out + 4, &status, 4);
+    (void)memcpy(out + 8, &ticks, 4);
+    send(cmd, out, 12u);
 }
 
 static void do_step(const uint8_t *payload, uint8_t cmd) {
     float theta = get_f32(payload), ref = get_f32(payload + 4), u = 0.0f;
-    uint8_t out[12];
     int32_t status;
-    uint32_t t0, t1, ticks;
-    SYST_CVR = 0u;
-    t0 = SYST_CVR;
+    uint32_t ticks;
+    tic();
     if (cmd == 0x02u) {
         status = etc_ukf_update(&ukf, theta);
         u = etc_pid_step(&etc_pil_pid_params, &pid, theta, ref);
@@ -98,13 +124,41 @@ static void do_step(const uint8_t *payload, uint8_t cmd) {
         status = 0;
 #endif
     }
-    t1 = SYST_CVR;
-    ticks = (t0 - t1) & 0x00FFFFFFu; /* SysTick counts down */
-    memcpy(out, &u, 4);
-    memcpy(out + 4, &status, 4);
-    memcpy(out + 8, &ticks, 4);
-    send(cmd, out, 12u);
+    ticks = toc();
+    send_result(cmd, u, status, ticks);
 }
+
+#ifdef ETC_PIL_TOM
+static void do_law(const uint8_t *payload) {
+    float x[ETC_NXBAR], du = 0.0f;
+    int32_t j, status;
+    uint32_t ticks;
+    for (j = 0; j < ETC_NXBAR; ++j) {
+        x[j] = get_f32(payload + 4 * j);
+    }
+    tic();
+    status = etc_law(x, &du);
+    ticks = toc();
+    send_result(0x05u, du, status, ticks);
+}
+
+static void do_state_step(const uint8_t *payload) {
+    float theta = get_f32(payload + 20), ref = get_f32(payload + 24), u = 0.0f;
+    int32_t j, status;
+    uint32_t ticks;
+    etc_init(&tom, theta);
+    for (j = 0; j < 3; ++j) {
+        tom.ukf.z[j] = get_f32(payload + 4 * j);
+    }
+    tom.u_law = get_f32(payload + 12);
+    tom.u_total = tom.u_law;
+    tom.r_f = get_f32(payload + 16);
+    tic();
+    status = etc_step(&tom, theta, ref, &u);
+    ticks = toc();
+    send_result(0x06u, u, status, ticks);
+}
+#endif
 
 int main(void) {
     uint8_t buf[MAX_LEN];
@@ -156,6 +210,10 @@ int main(void) {
             send(0x03u, buf + 1, 4u);
         } else if (buf[0] == 0x04u && len == 9) {
             do_step(buf + 1, 0x04u);
+        } else if (buf[0] == 0x05u && len == 21) {
+            do_law(buf + 1);
+        } else if (buf[0] == 0x06u && len == 29) {
+            do_state_step(buf + 1);
 #endif
         } else {
             send_error(3u);

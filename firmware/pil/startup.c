@@ -24,10 +24,12 @@ void etc_reset_handler(void) {
     while (dst < &_edata) {
         *dst++ = *src++;
     }
-    for (dst = &_sbss; dst < &_ebss; ++dst) {
+    dst = &_sbss;
+    while (dst < &_ebss) {
         *dst = 0u;
+        ++dst;
     }
-    *cpacr |= 0xFu << 20; /* CP10, CP11 full access: the FPU */
+    *cpacr |= 0x00F00000u; /* CP10, CP11 (bits 20..23) full access: the FPU */
     __asm volatile("dsb\n\tisb");
     (void)main();
     for (;;) {

@@ -1,6 +1,5 @@
-"""Fixtures of the generated-law tests: a SMALL artifact synthesised once per session (2 levels,
-25 regions per level, ~10 s), its emitted sources (fixed and float32), the cffi bindings and
-the test states in categories."""
+"""Fixtures of the generated-law tests: the SMALL artifact's (tests/conftest.py) emitted sources
+(fixed and float32), the cffi bindings and the test states in categories."""
 
 from __future__ import annotations
 
@@ -15,9 +14,7 @@ from etcgen.codegen.emit import emit
 from etcgen.codegen.law_model import LawModel
 from etcgen.codegen.law_tables import LawTables, build_tables
 from etcgen.codegen.law_vectors import law_states
-from etcgen.config import load_params
 from etcgen.synthesis.artifact import ControllerArtifact
-from etcgen.synthesis.controller import synthesize
 from etcgen.synthesis.law import LawResult
 from sil.cbuild import build_shared, load
 
@@ -46,12 +43,6 @@ class Emitted:
             reg[i] = self.lib.etc_law_region()
             out[i] = du[0]
         return LawResult(out, lev, reg)
-
-
-@pytest.fixture(scope="session")
-def small_artifact() -> ControllerArtifact:
-    p = load_params().replace("design", levels=2, level_cap=25, switch_subdivisions=1)
-    return synthesize(p)[0]
 
 
 def _emitted(art: ControllerArtifact, d: Path, numeric: str) -> Emitted:

@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import json
+import os
+from pathlib import Path
+
 import pytest
 
+from etcgen.cli import main
+from etcgen.codegen.cross import cross_tools_available
 from etcgen.codegen.mcu import BUDGET_S, McuError, check, check_text, load_profiles
+from tests.codegen.conftest import Emitted
 
 
 def test_mcu_profiles_and_budget() -> None:
@@ -22,3 +29,18 @@ def test_mcu_profiles_and_budget() -> None:
     assert "not measured" in check_text(r)
     with pytest.raises(McuError, match="unknown MCU profile 'x'; allowed: nxp_s32k144"):
         check("x", 0, 0, None)
+
+
+def test_check_reads_a_worst_case_file(fixed_law: Emitted, tmp_path: Path) -> None:
+    """`etcgen check --instructions FILE` with the file `etcgen pil` writes (worst_of parts)."""
+    if not cross_tools_available():
+        if os.environ.get("CI") == "true":
+            pytest.fail("arm-none-eabi-gcc missing in CI", pytrace=False)
+        pytest.skip("arm-none-eabi-gcc not installed")
+    prof = load_profiles()["nxp_s32k144"]
+    for n, ok in ((prof.instruction_budget, 0), (prof.instruction_budget + 1, 1)):
+        f = tmp_path / f"wc{n}.json"
+        parts = {"scenario_worst": 100, "adversarial_worst": 200, "static_bound": n - 40}
+        f.write_text(json.dumps({"worst_instructions": n, "worst_of": parts}))
+        args = ["check", "--mcu", "nxp_s32k144", "--sources", str(fixed_law.dir)]
+        assert main([*args, "--instructions", str(f)]) == ok

@@ -83,6 +83,28 @@ def test_single_outlier_is_gated_at_rest() -> None:
     assert abs(rec["th_err"][16]) <= 0.06
 
 
+def test_sustained_disagreement_is_reacquired_not_locked_out() -> None:
+    """The filter believes the plate 1 deg off (a stuck reading released, a missed move): the
+    first gate_reacquire samples are gated as outliers, then the widened gate accepts the
+    reading and the estimate returns to the plate within a few samples."""
+    th = 35.0
+    u = hold_voltage(P, th)
+    plant = ThrottlePlant(P)
+    plant.reset_at_rest(th, u=u)
+    f = ThrottleUKF(P, MODEL)
+    f.init(quantize(th + 1.0, P.sensor.quantum_deg), u)
+    wrong = AngleSensor.from_params(P)
+    for _ in range(40):  # the filter settles, confident, on a reading 1 deg high
+        f.update(wrong.read(th) + 1.0)
+        f.predict(u)
+    rec = run(plant, f, AngleSensor.from_params(P), [u] * 30)
+    n = P.ukf.gate_reacquire
+    assert all(rec["rejected"][:n]), rec["rejected"][: n + 2]
+    first = rec["rejected"].index(False)
+    assert first <= n + 5 and not any(rec["rejected"][first:])
+    assert abs(rec["th_err"][-1]) <= 0.06
+
+
 def test_load_torque_state_converges() -> None:
     """With the m_L state on, a constant load of 20 % M_C on a moving plate is estimated."""
     p = P.replace("ukf", load_state=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import struct
+import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -14,7 +15,15 @@ from etcgen.config import load_params
 from sil.harness import run
 from sil.metrics import step_metrics
 from sil.pid import PidController
-from sil.pil import PilPidController, PilSession, build_firmware, frame, tools_available
+from sil.pil import (
+    ARM_FLAGS,
+    PilPidController,
+    PilSession,
+    build_firmware,
+    frame,
+    stack_depth,
+    tools_available,
+)
 from sil.scenarios import SCENARIOS
 
 P = load_params()
@@ -77,3 +86,26 @@ def test_closed_loop_pil_agrees_with_sil(session: PilSession) -> None:
     # instructions per step (UKF update + PID + UKF predict), virtual clock of QEMU -icount
     worst = max(pil.instructions)
     assert 0 < worst < 0.4e-3 * 112e6 / 1.25  # within 0.4 ms on a 112 MHz Cortex-M4 at CPI 1.25
+
+
+def test_stack_depth_flags_recursion_and_indirect_calls(tmp_path: Path) -> None:
+    """The stack analysis of the image is sound: a cycle or a call through a pointer leaves
+    the depth unbounded instead of silently undercounting."""
+    src = tmp_path / "calls.c"
+    src.write_text(
+        "int f(int n);\nint (*volatile fp)(int) = f;\n"
+        "int f(int n) { volatile int pad[8]; pad[0] = n; return n > 0 ? f(n - 1) + pad[0] : 0; }\n"
+        "int g(int n) { return fp(n); }\n"
+        "int h(int n) { volatile int big[100]; big[0] = n; return big[0]; }\n"
+        "int main(void) { return f(3) + g(2) + h(1); }\n"
+    )
+    obj, elf = tmp_path / "calls.o", tmp_path / "calls.elf"
+    cc = ["arm-none-eabi-gcc", *ARM_FLAGS, "-O0", "-fstack-usage", "-c", str(src), "-o", str(obj)]
+    subprocess.run(cc, check=True, capture_output=True)
+    link = ["arm-none-eabi-gcc", *ARM_FLAGS, "-nostdlib", "-Wl,-e,main", str(obj), "-o", str(elf)]
+    subprocess.run(link, check=True, capture_output=True)
+    st = stack_depth(elf, "main")
+    assert not st["bounded"] and not st["fits"]
+    assert "recursion through f" in st["flags"] and "indirect call in g" in st["flags"]
+    h = stack_depth(elf, "h")
+    assert h["bounded"] and h["bytes"] >= 400 and h["path"] == ["h"]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from etcgen.config import load_params, params_from_dict
+from etcgen.config import load_params, stored_params
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.verification.checks import Verifier
 
@@ -26,7 +26,7 @@ def test_default_law_is_the_configured_one(default_artifact: ControllerArtifact)
     p = load_params()
     m = default_artifact.meta
     # the cache is keyed by the synthesis sections only (estimator tuning does not synthesise)
-    assert params_from_dict(m["params"]).synthesis_dict() == p.synthesis_dict()
+    assert stored_params(m["params"]).synthesis_dict() == p.synthesis_dict()
     assert m["levels_reached"] == p.design.levels  # not a shrunken problem
     per = m["regions_per_level"]
     assert all(0 < n <= p.design.level_cap for n in per[1:])

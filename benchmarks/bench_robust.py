@@ -1,0 +1,62 @@
+"""Robustness benchmark of the SIL bench (issue 6): N seeded plant draws (sil/robust.py: +-20 %
+on J, K_t = K_v, R_a, M_C; +-10 % on the spring torques; +-0.2 deg on theta_LH) with a
++-20 % M_C load step each, on the 2-degree squares and stairs and the 15-degree stairs, both
+controllers (the time-optimal one with the m_L state on). CI runs N = 3 in
+tests/sil/test_sil_bench.py; the issue's figure is N = 50.
+
+Run:  python benchmarks/bench_robust.py [--draws 50] [--seed 0] [--json FILE] [--config F]
+
+Prints per controller the worst settling, overshoot, current and speed excess over the limits
+(2 A, 150 rad/s) and the fallback samples, then the draws behind the worst settling and
+overshoot, and the share of scenario runs that meet 100 ms / 0.2 deg.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from etcgen.config import load_params
+from etcgen.synthesis.controller import cached_synthesis
+from sil.bench import run_robust
+
+SETTLE_MS, OVERSHOOT_DEG = 100.0, 0.2  # Sec. II-A demand 1; the issue's overshoot bound
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--draws", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", metavar="FILE", default=None)
+    ap.add_argument("--config", metavar="FILE", default=None, help="parameter file (default)")
+    args = ap.parse_args()
+    p = load_params(args.config)
+    art = cached_synthesis(p)[0]
+    t0 = time.perf_counter()
+    rob = run_robust(args.draws, ["tom", "pid"], p, art, seed0=args.seed)
+    secs = time.perf_counter() - t0
+    print(f"{args.draws} draws x 3 scenarios x 2 controllers in {secs:.0f} s")
+    for name, w in rob["worst"].items():
+        rows = [r for r in rob["rows"] if r["controller"] == name]
+        ok = sum(
+            r["worst_settling_ms"] <= SETTLE_MS and r["worst_overshoot_deg"] <= OVERSHOOT_DEG
+            for r in rows
+        )
+        slow = max(rows, key=lambda r: r["worst_settling_ms"])
+        over = max(rows, key=lambda r: r["worst_overshoot_deg"])
+        print(
+            f"{name}: worst settling {w['worst_settling_ms']:.0f} ms (draw {slow['draw']}, "
+            f"{slow['scenario']}), overshoot {w['worst_overshoot_deg']:.3f} deg (draw "
+            f"{over['draw']}, {over['scenario']}), current excess "
+            f"{100 * w['current_excess']:+.1f} %, speed excess {100 * w['speed_excess']:+.1f} %, "
+            f"fallback samples {w['fallback_samples']}; {ok}/{len(rows)} runs within "
+            f"{SETTLE_MS:.0f} ms and {OVERSHOOT_DEG} deg"
+        )
+    if args.json:
+        Path(args.json).write_text(json.dumps(rob, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
