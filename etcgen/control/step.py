@@ -121,6 +121,19 @@ class ControlStep:
         return u
 
 
+class StepController:
+    """A ControlStep as the SIL harness's Controller (``sil.harness``): the voltage only."""
+
+    def __init__(self, step: ControlStep) -> None:
+        self.s = step
+
+    def init(self, theta_meas_deg: float) -> None:
+        self.s.init(theta_meas_deg)
+
+    def step(self, theta_meas_deg: float, ref_deg: float) -> float:
+        return self.s.step(theta_meas_deg, ref_deg).u_volt
+
+
 class ArtifactLaw:
     """The law of an artifact as a ``Law``: the bit-exact model of the generated C law
     (``numeric`` "fixed" or "float"), or the float reference law with ``numeric=None``.

@@ -33,7 +33,7 @@ from etcgen.codegen.law_model import LawModel
 from etcgen.codegen.law_tables import LawTables
 from etcgen.codegen.law_vectors import CATEGORIES, law_states
 from etcgen.config import ThrottleParams
-from etcgen.control.step import ControlStep, artifact_step
+from etcgen.control.step import ControlStep, StepController, artifact_step
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.law import ReferenceLaw
 
@@ -123,19 +123,6 @@ def law_vectors(art: ControllerArtifact, tables: LawTables) -> LawVectors:
         got.du.astype(np.float32),
         ref.level.astype(np.int32),
     )
-
-
-class _Recorder:
-    """The Python step as the harness's Controller (closed loop on the CT plant)."""
-
-    def __init__(self, step: ControlStep) -> None:
-        self.s = step
-
-    def init(self, theta_meas_deg: float) -> None:
-        self.s.init(theta_meas_deg)
-
-    def step(self, theta_meas_deg: float, ref_deg: float) -> float:
-        return self.s.step(theta_meas_deg, ref_deg).u_volt
 
 
 Inputs = tuple[str, Array, Array, float]  # name, theta_meas, r, etc_init's angle
@@ -240,7 +227,7 @@ def step_sequences(
     s = artifact_step(art, numeric, p)
     inputs: list[Inputs] = []
     for name in scenarios:
-        rec = run(_Recorder(s), SCENARIOS[name], p)
+        rec = run(StepController(s), SCENARIOS[name], p)
         inputs.append((name, rec.theta_meas, rec.r, float(rec.theta_meas[0])))
         if name in with_faults:
             inputs += _faults(name, rec.theta_meas, rec.r, p)

@@ -18,7 +18,7 @@ import pytest
 
 from etcgen.codegen.emit import emit
 from etcgen.config import load_params
-from etcgen.control.step import ControlStep, artifact_step
+from etcgen.control.step import StepController, artifact_step
 from etcgen.synthesis.artifact import ControllerArtifact
 from sil.cstep import CStep
 from sil.harness import run
@@ -29,19 +29,6 @@ P = load_params()
 TOL_THETA_DEG, TOL_OMEGA, TOL_U = 1e-3, 1e-2, 1e-3
 SETTLE_STEPS = 10  # 50 ms after a discontinuity event
 MAX_EVENT_SHARE = 0.02
-
-
-class _Closed:
-    """A ControlStep as the harness's Controller (returns the voltage only)."""
-
-    def __init__(self, step: ControlStep) -> None:
-        self.s = step
-
-    def init(self, theta_meas_deg: float) -> None:
-        self.s.init(theta_meas_deg)
-
-    def step(self, theta_meas_deg: float, ref_deg: float) -> float:
-        return self.s.step(theta_meas_deg, ref_deg).u_volt
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +47,7 @@ def test_c_step_equals_python_on_replay(
     default_artifact: ControllerArtifact, src_dir: Path, scenario: str
 ) -> None:
     rec = run(
-        _Closed(artifact_step(default_artifact, params=P)),
+        StepController(artifact_step(default_artifact, params=P)),
         SCENARIOS[scenario],
         artifact_step(default_artifact, params=P).p,
     )
