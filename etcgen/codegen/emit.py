@@ -147,18 +147,21 @@ def emit(
         manifest["tests"] = test_section
     files[MANIFEST] = json.dumps(manifest, indent=1, sort_keys=True) + "\n"
     write_files(Path(out_dir), files)
-    if not tests:
-        _remove_stale_tests(Path(out_dir))
+    _remove_stale(Path(out_dir), keep_tests=tests)
     return manifest
 
 
-def _remove_stale_tests(out: Path) -> None:
-    """Drop the kit files of an earlier ``emit(tests=True)`` into the same directory: their
-    vectors belong to the earlier law."""
+def _remove_stale(out: Path, keep_tests: bool) -> None:
+    """Drop what earlier runs derived from the directory's previous sources: the MISRA report
+    (``etcgen misra``) and, unless written just now, the kit files of ``emit(tests=True)``
+    (their vectors belong to the earlier law)."""
+    from etcgen.kit.misra import REPORT
     from etcgen.kit.runner import KIT_FILES, TESTS_DIR
 
-    for name in KIT_FILES:
-        (out / TESTS_DIR / name).unlink(missing_ok=True)
+    (out / REPORT).unlink(missing_ok=True)
+    if not keep_tests:
+        for name in KIT_FILES:
+            (out / TESTS_DIR / name).unlink(missing_ok=True)
 
 
 def footprint_text(manifest: dict[str, Any]) -> str:

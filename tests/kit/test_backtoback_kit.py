@@ -136,5 +136,7 @@ def test_emit_without_tests_removes_stale_kit(
     d = tmp_path / "d"
     emit(small_artifact, d, tests=True)
     assert (d / "tests" / "etc_vectors.c").exists()
+    (d / "misra_report.md").write_text("findings of the earlier sources\n")
     m = emit(small_artifact, d)
     assert not any((d / "tests").glob("etc_*")) and "tests" not in m
+    assert not (d / "misra_report.md").exists()
