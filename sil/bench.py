@@ -208,20 +208,29 @@ def run_bench(
     ]
 
 
+#: The metric columns of the bench tables (bench_table, sil.faults.fault_table).
+METRIC_HEAD = (
+    f"{'settle ms':>9} {'over deg':>8} {'ss err':>7} {'u p2p mV':>8} {'|i| A':>6} {'|w| rad/s':>9}"
+)
+
+
+def metric_cells(s: dict[str, Any]) -> str:
+    """The METRIC_HEAD columns of one RunResult.summary()."""
+    return (
+        f"{s['worst_settling_ms']:>9.1f} {s['worst_overshoot_deg']:>8.3f} "
+        f"{s['worst_ss_error_deg']:>7.3f} {s['worst_u_p2p_mV']:>8.1f} "
+        f"{s['max_current_A']:>6.2f} {s['max_omega_rad_s']:>9.1f}"
+    )
+
+
 def bench_table(results: list[RunResult]) -> str:
     """One line per scenario and controller."""
-    head = (
-        f"{'scenario':<18} {'ctrl':<4} {'settle ms':>9} {'over deg':>8} {'ss err':>7} "
-        f"{'u p2p mV':>8} {'|i| A':>6} {'|w| rad/s':>9} {'fallback':>8}"
-    )
+    head = f"{'scenario':<18} {'ctrl':<4} {METRIC_HEAD} {'fallback':>8}"
     lines = [head, "-" * len(head)]
     for r in results:
         s = r.summary()
         lines.append(
-            f"{r.scenario:<18} {r.controller:<4} {s['worst_settling_ms']:>9.1f} "
-            f"{s['worst_overshoot_deg']:>8.3f} {s['worst_ss_error_deg']:>7.3f} "
-            f"{s['worst_u_p2p_mV']:>8.1f} {s['max_current_A']:>6.2f} "
-            f"{s['max_omega_rad_s']:>9.1f} {s['fallback_samples']:>8d}"
+            f"{r.scenario:<18} {r.controller:<4} {metric_cells(s)} {s['fallback_samples']:>8d}"
         )
         if r.ramp:
             rp = r.ramp

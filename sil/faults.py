@@ -155,18 +155,11 @@ def run_faults(
 
 
 def fault_table(results: list[FaultResult]) -> str:
-    head = (
-        f"{'fault':<13} {'ctrl':<4} {'settle ms':>9} {'over deg':>8} {'ss err':>7} "
-        f"{'u p2p mV':>8} {'|i| A':>6} {'|w| rad/s':>9}  fault figures"
-    )
+    from sil.bench import METRIC_HEAD, metric_cells
+
+    head = f"{'fault':<13} {'ctrl':<4} {METRIC_HEAD}  fault figures"
     lines = [head, "-" * len(head)]
     for r in results:
-        s = r.summary
         extra = ", ".join(f"{k} {v:.3g}" for k, v in r.extra.items())
-        lines.append(
-            f"{r.case:<13} {r.controller:<4} {s['worst_settling_ms']:>9.1f} "
-            f"{s['worst_overshoot_deg']:>8.3f} {s['worst_ss_error_deg']:>7.3f} "
-            f"{s['worst_u_p2p_mV']:>8.1f} {s['max_current_A']:>6.2f} "
-            f"{s['max_omega_rad_s']:>9.1f}  {extra}"
-        )
+        lines.append(f"{r.case:<13} {r.controller:<4} {metric_cells(r.summary)}  {extra}")
     return "\n".join(lines)
