@@ -41,18 +41,20 @@ class TomController:
     def __init__(self, src_dir: Path, m_f_scale: float) -> None:
         self.c = CStep(src_dir, m_f_scale)
         self.status: list[int] = []
+        self.governed: list[bool] = []
         self.r_f: list[float] = []
         self.seconds: list[float] = []
 
     def init(self, theta_meas_deg: float) -> None:
         self.c.init(theta_meas_deg)
-        self.status, self.r_f, self.seconds = [], [], []
+        self.status, self.governed, self.r_f, self.seconds = [], [], [], []
 
     def step(self, theta_meas_deg: float, ref_deg: float) -> float:
         t0 = time.perf_counter()
         u = self.c.step(theta_meas_deg, ref_deg)
         self.seconds.append(time.perf_counter() - t0)
         self.status.append(self.c.status)
+        self.governed.append(bool(self.c.ctx.governed))
         self.r_f.append(float(self.c.ctx.r_f))
         return u
 
@@ -89,6 +91,7 @@ class RunResult:
     max_omega_rad_s: float
     ramp: dict[str, float] = field(default_factory=dict)
     levels: dict[int, int] = field(default_factory=dict)  # level (or -1 fallback) -> samples
+    governed: int = 0  # samples the law answered for the governed reference
     step_us: tuple[float, float] = (0.0, 0.0)  # median, worst wall time per etc_step
     r_f: Array = field(default_factory=lambda: np.zeros(0))
 
@@ -106,6 +109,7 @@ class RunResult:
             "max_current_A": self.max_current_A,
             "max_omega_rad_s": self.max_omega_rad_s,
             "fallback_samples": self.levels.get(ETC_OUTSIDE, 0),
+            "governed_samples": self.governed,
             "levels": {str(k): v for k, v in sorted(self.levels.items())},
         }
         if self.ramp:
@@ -154,11 +158,13 @@ def run_one(
         controller, scenario, params, plant_params, sensor, m_L_Nm, load_from_s, power_loss_from_s
     )
     levels: dict[int, int] = {}
+    governed = 0
     r_f = np.zeros(0)
     step_us = (0.0, 0.0)
     if isinstance(controller, TomController):
         vals, counts = np.unique(controller.status, return_counts=True)
         levels = {int(v): int(c) for v, c in zip(vals, counts, strict=True)}
+        governed = int(sum(controller.governed))
         r_f = np.array(controller.r_f)
         us = 1e6 * np.array(controller.seconds)
         step_us = (float(np.median(us)), float(us.max()))
@@ -173,6 +179,7 @@ def run_one(
         if any(seg[0] == "ramp" for seg in scenario.segments)
         else {},
         levels,
+        governed,
         step_us,
         r_f,
     )
@@ -225,12 +232,13 @@ def metric_cells(s: dict[str, Any]) -> str:
 
 def bench_table(results: list[RunResult]) -> str:
     """One line per scenario and controller."""
-    head = f"{'scenario':<18} {'ctrl':<4} {METRIC_HEAD} {'fallback':>8}"
+    head = f"{'scenario':<18} {'ctrl':<4} {METRIC_HEAD} {'fallback':>8} {'governed':>8}"
     lines = [head, "-" * len(head)]
     for r in results:
         s = r.summary()
         lines.append(
-            f"{r.scenario:<18} {r.controller:<4} {metric_cells(s)} {s['fallback_samples']:>8d}"
+            f"{r.scenario:<18} {r.controller:<4} {metric_cells(s)} {s['fallback_samples']:>8d} "
+            f"{s['governed_samples']:>8d}"
         )
         if r.ramp:
             rp = r.ramp

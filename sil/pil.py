@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from etcgen.codegen.render import render, write_files
 from etcgen.codegen.ukf_c import ukf_sources
 from etcgen.config import ThrottleParams
+from etcgen.control.governor import governor_step_deg
 from sil.cbuild import ROOT
 from sil.pid import PidController
 
@@ -562,7 +563,18 @@ def bad_step_inputs(p: ThrottleParams) -> list[tuple[float, float]]:
 
 
 def _law_runs(session: PilSession, X: NDArray[np.float64]) -> NDArray[np.int64]:
-    return np.array([session.law(x)[2] for x in X], dtype=np.int64)
+    return _law_calls(session, X)[0]
+
+
+def _law_calls(
+    session: PilSession, X: NDArray[np.float64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(instructions, status) of etc_law on every state."""
+    runs = [session.law(x) for x in X]
+    return (
+        np.array([r[2] for r in runs], dtype=np.int64),
+        np.array([r[1] for r in runs], dtype=np.int64),
+    )
 
 
 def _step_runs(session: PilSession, X: NDArray[np.float64], m_f_scale: float) -> NDArray[np.int64]:
@@ -589,19 +601,37 @@ class _Measured:
     law: NDArray[np.int64]  # per state of the concatenated kinds
     steps: NDArray[np.int64]  # etc_step of the heaviest good law states
     step_law: NDArray[np.int64]  # etc_law of those states
+    governable: NDArray[np.bool_]  # the step may call etc_law twice (governor, etc_step.c 5.)
     bad_steps: NDArray[np.int64]
+    law_calls: int  # etc_law calls an etc_step makes at most
 
 
 def _measure(
-    session: PilSession, states: dict[str, NDArray[np.float64]], p: ThrottleParams, n_steps: int
+    session: PilSession,
+    states: dict[str, NDArray[np.float64]],
+    p: ThrottleParams,
+    n_steps: int,
+    e_gov: float,
 ) -> _Measured:
     X = np.vstack(list(states.values()))
-    law = _law_runs(session, X)
+    law, status = _law_calls(session, X)
     good = np.flatnonzero(np.all(np.isfinite(X), axis=1))
     pick = good[np.argsort(-law[good], kind="stable")[:n_steps]]
     steps = _step_runs(session, X[pick], p.design.m_f_scale)
+    # the step's estimate is the state itself (theta_meas = theta^): the governor can ask the
+    # law a second time where the law is outside and r_f lies farther than e_gov
+    far = np.abs(X[pick, 4] - X[pick, 1]) > e_gov
+    governable = (status[pick] < 0) & far & (e_gov > 0.0)
     bad = [session.state_step([0.0, th, 0.0], 0.0, r, th, r)[2] for th, r in bad_step_inputs(p)]
-    return _Measured(states, law, steps, law[pick], np.array(bad, dtype=np.int64))
+    return _Measured(
+        states,
+        law,
+        steps,
+        law[pick],
+        governable,
+        np.array(bad, dtype=np.int64),
+        2 if e_gov > 0.0 else 1,
+    )
 
 
 def _cross_check(elf: Path, X: NDArray[np.float64], measured: NDArray[np.int64]) -> dict[str, Any]:
@@ -646,7 +676,7 @@ def worst_case_report(
         states["deepest"] = np.clip(
             deep, *[np.asarray(art.meta["input_box_si"][k]) for k in ("lo", "hi")]
         )
-        m = _measure(session, states, p, n.steps)
+        m = _measure(session, states, p, n.steps, governor_step_deg(art))
         runs, _, every = _run_scenarios(session, scenarios, ["tom"], p)
     X = np.vstack(list(states.values()))
     costs = fit_costs(count_ops(t, X), m.law)
@@ -682,13 +712,15 @@ def _assemble(
     for name, X in m.states.items():
         kinds[name] = _figures(m.law[start : start + X.shape[0]])
         start += X.shape[0]
-    step_rest = int(np.max(m.steps - m.step_law, initial=0))  # etc_step beyond its etc_law
+    # etc_step beyond its etc_law, on steps that call the law once
+    once = ~m.governable if (~m.governable).any() else np.ones_like(m.governable)
+    step_rest = int(np.max((m.steps - m.step_law)[once], initial=0))
     law_bound = min(int(box["instructions"]), int(refined["instructions"]))
     adv_step = int(max(m.steps.max(initial=0), m.bad_steps.max(initial=0)))
     figures = {
         "scenario_worst": int(max(scenario_steps, default=0)),
         "adversarial_worst": adv_step,
-        "static_bound": law_bound + step_rest,
+        "static_bound": m.law_calls * law_bound + step_rest,
     }
     worst = max(figures.values()) + RESOLUTION
     return {
@@ -702,13 +734,16 @@ def _assemble(
             "etc_step": _figures(m.steps),
             "etc_step_bad_input": _figures(m.bad_steps),
             "etc_step_beyond_law_worst": step_rest,
+            "etc_step_governed_calls": int(m.governable.sum()),
         },
         "static_bound": {
             "etc_law": law_bound,
-            "etc_step": law_bound + step_rest,
+            "etc_step": m.law_calls * law_bound + step_rest,
+            "law_calls_per_step": m.law_calls,
             "box_depth": box,
             "refined": refined,
-            "note": "etc_step = the etc_law bound + the most etc_step measured beyond its etc_law",
+            "note": "etc_step = the etc_law bound x the law calls a step makes at most (2 with "
+            "the reference governor) + the most etc_step measured beyond its etc_law",
         },
         "costs": costs.as_dict(),
         "cross_check": cross,

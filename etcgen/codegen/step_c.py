@@ -2,7 +2,8 @@
 
 The constants come from the parameters (prefilter, travel, sensor range, limits, the fallback's
 gains from :mod:`etcgen.control.fallback`) and from the artifact (the law's input box, used to
-clamp the estimate), so that C and Python run the same step.
+clamp the estimate, and the governor distance of :mod:`etcgen.control.governor`), so that C and
+Python run the same step.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Any
 from etcgen.codegen.render import render
 from etcgen.config import ThrottleParams
 from etcgen.control import fallback as fb
+from etcgen.control.governor import governor_step_deg
 from etcgen.estimation.ukf import ThrottleUKF
 from etcgen.synthesis.artifact import ControllerArtifact
 
@@ -61,6 +63,7 @@ def step_sources(art: ControllerArtifact, p: ThrottleParams) -> dict[str, str]:
         "mf_scale": p.design.m_f_scale,
         "u_max": p.limits.u_max_V,
         "du_max": p.limits.du_max_V,
+        "governor_deg": governor_step_deg(art),
         "volt_per_mL": ukf.volt_per_Nm / p.design.m_f_scale,
         **fallback_constants(p),
     }

@@ -11,7 +11,9 @@ One sample, in this order (the C API contract of the estimation issue):
 4. the estimate is clamped to the law's input box (``meta["input_box_si"]``) so that a
    momentarily wild estimate is never a bad input to the law;
 5. law on xbar = [omega^, theta^, m_f^, u_prev, r_f] with u_prev the law's own previous voltage;
-6. fallback (:func:`etcgen.control.fallback.fallback_voltage`) when the law answers OUTSIDE;
+   if it answers OUTSIDE with r_f farther than ``governor_deg`` from theta^, the law once more
+   with the reference governed to that distance (:mod:`etcgen.control.governor`);
+6. fallback (:func:`etcgen.control.fallback.fallback_voltage`) when the law still answers OUTSIDE;
 7. load offset R_a m_L / (K_t K_ch) when the m_L state is on;
 8. saturation of the total to +-u_max and to the du limit around the previous total;
 9. UKF prediction with the applied voltage.
@@ -31,6 +33,7 @@ from etcgen.codegen.law_model import LawModel
 from etcgen.codegen.law_tables import build_tables
 from etcgen.config import ThrottleParams, stored_params
 from etcgen.control.fallback import fallback_voltage
+from etcgen.control.governor import governed_reference, governor_step_deg
 from etcgen.control.prefilter import Prefilter
 from etcgen.estimation.ukf import ThrottleUKF
 from etcgen.synthesis.artifact import ControllerArtifact
@@ -50,6 +53,7 @@ class StepResult:
     status: int  # level used, OUTSIDE (fallback applied) or BAD_INPUT
     xbar: Array  # the law's input (after the clamp); unchanged on BAD_INPUT
     accepted: bool  # the UKF accepted the measurement
+    governed: bool = False  # the law answered for the governed reference
 
 
 class ControlStep:
@@ -62,9 +66,11 @@ class ControlStep:
         input_lo: Array,
         input_hi: Array,
         ukf: ThrottleUKF | None = None,
+        governor_deg: float = 0.0,
     ) -> None:
         self.p = params
         self.law = law
+        self.governor_deg = governor_deg  # e_gov; 0: no governor
         self.lo, self.hi = np.asarray(input_lo, float), np.asarray(input_hi, float)
         self.ukf = ThrottleUKF(params) if ukf is None else ukf
         self.prefilter = Prefilter.from_params(params)
@@ -104,6 +110,9 @@ class ControlStep:
         x = np.clip(self.ukf.x_si[:3], self.lo[:3], self.hi[:3])
         self.xbar = np.array([x[0], x[1], x[2], self.u_law, r_f])
         du, status = self.law(self.xbar)
+        governed = False
+        if status < 0:
+            du, status, governed = self._governed(x[1], r_f)
         if status >= 0:
             u_law = self.u_law + du
         else:
@@ -112,7 +121,18 @@ class ControlStep:
         # the law's voltage stays within the limits by construction; the fallback's too
         self.u_law = min(max(u_law, -self.p.limits.u_max_V), self.p.limits.u_max_V)
         u = self._apply(self.u_law + self._offset())
-        return StepResult(u, status, self.xbar.copy(), accepted)
+        return StepResult(u, status, self.xbar.copy(), accepted, governed)
+
+    def _governed(self, theta: float, r_f: float) -> tuple[float, int, bool]:
+        """(du, status, governed) of the law at the governed reference (OUTSIDE if none)."""
+        r_gov = governed_reference(theta, r_f, self.governor_deg)
+        if r_gov is None:
+            return 0.0, OUTSIDE, False
+        t = self.p.travel
+        xg = self.xbar.copy()
+        xg[4] = min(max(r_gov, t.theta_min_deg), t.theta_max_deg)
+        du, status = self.law(xg)
+        return du, status, status >= 0
 
     def _apply(self, u: float) -> float:
         u = self._saturate(u)
@@ -159,4 +179,10 @@ def artifact_step(
     bit-exact model of the generated C law by default."""
     p = stored_params(art.meta["params"]) if params is None else params
     box = art.meta["input_box_si"]
-    return ControlStep(p, ArtifactLaw(art, numeric), np.array(box["lo"]), np.array(box["hi"]))
+    return ControlStep(
+        p,
+        ArtifactLaw(art, numeric),
+        np.array(box["lo"]),
+        np.array(box["hi"]),
+        governor_deg=governor_step_deg(art),
+    )

@@ -12,11 +12,12 @@ Robustness:
   includes a model-error term that grows with the estimated speed (the DT model errs by a few
   tenths of a degree per step while moving), so genuine motion is never gated out while an outlier
   at rest is;
-- re-acquisition: after ``gate_reacquire`` consecutive gated measurements the next finite one is
-  accepted whatever its innovation, with P0 added to the covariance: an outlier lasts a sample or
-  two, a longer disagreement means the estimate has lost the plate (a model error off the
-  nominal plant, a stuck reading that releases), and gating it for good would leave the law
-  steering a prediction;
+- re-acquisition: after ``gate_reacquire`` consecutive gated measurements the next finite one
+  that the gate would also reject is accepted, with P0 added to the covariance first (one that
+  passes the gate is accepted as usual, without widening): an outlier lasts a sample, a
+  disagreement that persists means the estimate has lost the plate (a model error off the
+  nominal plant, a stuck reading that releases), and gating it any longer lets the plate run
+  away from a prediction the law steers by;
 - the covariance is symmetrised after each update; the sigma-point square root is a Cholesky
   factor, retried once with a diagonal jitter; if that also fails, the covariance is reset to P0
   (the mean is kept) and the event is counted in ``cholesky_resets``.
@@ -139,9 +140,6 @@ class ThrottleUKF:
         H is linear, so the unscented transform is exact without sigma points: the predicted
         measurement is z_1, its spread P_11 and the cross covariance P e_1 (the weights sum to
         one, the points are symmetric and 2 wc_i (n + lambda) = 1 for i > 0)."""
-        reacquire = self.gated_run >= self.p.ukf.gate_reacquire
-        if reacquire:
-            self.P = self.P + self.P0  # re-acquisition: accept, with a widened covariance
         y_mean = float(self.z[1])
         model_err = self.p.ukf.model_error_deg + self.p.ukf.model_error_deg_per_rad_s * abs(
             float(self.z[0])
@@ -149,10 +147,13 @@ class ThrottleUKF:
         S = float(self.P[1, 1]) + self.R + model_err**2
         nu = theta_meas_deg - y_mean
         nis = abs(nu) / np.sqrt(S)
-        gate_ok = nis <= self.p.ukf.gate_sigma  # False for NaN and inf
-        if not (gate_ok or (reacquire and np.isfinite(nu))):
-            self.gated_run += 1
-            return UpdateResult(False, float(nis))
+        if not nis <= self.p.ukf.gate_sigma:  # also NaN and inf
+            if not (self.gated_run >= self.p.ukf.gate_reacquire and np.isfinite(nu)):
+                self.gated_run += 1
+                return UpdateResult(False, float(nis))
+            # re-acquisition: the disagreement outlasted an outlier; accept it, widened
+            self.P = self.P + self.P0
+            S = float(self.P[1, 1]) + self.R + model_err**2
         self.gated_run = 0
         C = self.P[:, 1].copy()
         K = C / S

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from etcgen.config import stored_params
+from etcgen.control.governor import largest_rest_step_deg
 from etcgen.control.prefilter import Prefilter
 from etcgen.geometry import Polytope
 from etcgen.synthesis.artifact import ControllerArtifact
@@ -229,16 +230,7 @@ class Verifier:
 
     def _largest(self, r: float, side: float, limit: float = 30.0) -> float:
         """Largest d on the 0.05 deg grid with every rest step d' <= d covered (towards r)."""
-        t = self.aug.params.travel
-        ds = np.arange(REST_GRID_DEG, limit + 1e-9, REST_GRID_DEG)
-        th0 = r - side * ds
-        keep = (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg) & self._not_on_edge(th0)
-        ds, th0 = ds[keep], th0[keep]
-        if ds.size == 0:
-            return 0.0
-        _, lev = self.apply(self.resting(th0, np.full(ds.size, r)))
-        ok = np.cumprod(lev >= 0).astype(bool)  # covered up to the first gap
-        return float(ds[ok][-1]) if ok.any() else 0.0
+        return largest_rest_step_deg(self.aug, self.law, r, side, limit)
 
     def resting_in_xi(self, n_r: int = 60) -> dict[str, Any]:
         t = self.aug.params.travel

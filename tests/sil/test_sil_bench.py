@@ -48,10 +48,10 @@ def _check_settling(res: RunResult) -> None:
 
 #: The known gaps of the default law (issue 3): a step can stop up to 0.155 deg short (the
 #: tracking origin admits |r - theta| < 0.1 deg, plus the quantisation of the estimate) and
-#: creep into the 0.1 deg settling band only later; 15-degree steps with the prefilter leave the
-#: covered set for a few samples (fallback). A late correction also rings u in the steady-state
-#: window of that step (stairs2_above_lh at 0.3 s: 105 mV peak-to-peak).
-KNOWN_GAP = "default law: late settling of steps that stop short; fallback on 15-degree steps"
+#: creep into the 0.1 deg settling band only later (the X^I dead band follows the prefilter's
+#: tail in hops). A late correction also rings u in the steady-state window of that step
+#: (stairs2_above_lh at 0.3 s: 105 mV peak-to-peak).
+KNOWN_GAP = "default law: late settling of steps that stop short"
 
 
 def test_paper_scenarios_limits_and_accuracy(
@@ -64,6 +64,14 @@ def test_paper_scenarios_limits_and_accuracy(
     ramp = next(r for r in nominal if r.scenario == "ramp_through_lh").ramp
     slope_max = 40.0  # deg/s, the steeper part of the ramp
     assert ramp["max_rf_err_outside_lh_deg"] <= 0.1 + slope_max * params.T + 0.055
+
+
+def test_15_degree_steps_are_governed_not_the_fallback(nominal: list[RunResult]) -> None:
+    """The prefiltered 15 deg steps leave the covered set for a few samples: the reference
+    governor answers there (etcgen/control/governor.py), never the fallback law."""
+    res = next(r for r in nominal if r.scenario == "stairs15")
+    assert res.levels.get(-1, 0) == 0 and res.governed > 0, res.levels
+    _check_limits(res)
 
 
 @pytest.mark.xfail(strict=True, reason=KNOWN_GAP)
