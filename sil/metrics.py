@@ -18,7 +18,7 @@ class StepMetrics:
     t_step_s: float
     step_deg: float
     settling_s: float  # enter and stay within max(0.1 deg, 2 % of the step) of theta_ss
-    overshoot_deg: float  # largest excursion beyond theta_ss in the step's direction
+    overshoot_deg: float  # largest excursion beyond theta_ss, away from where the plate was
     ss_error_deg: float  # |r - theta_ss|
     u_p2p_ss_V: float  # peak-to-peak voltage over the steady-state window
 
@@ -39,7 +39,11 @@ def step_metrics(rec: Record) -> list[StepMetrics]:
         band = max(SETTLE_BAND_DEG, SETTLE_BAND_SHARE * abs(step))
         outside = np.flatnonzero(np.abs(th - th_ss) > band)
         settle = (outside[-1] + 1) * rec.T if len(outside) else 0.0
-        over = max(0.0, float(np.max((th - th_ss) * np.sign(step))))
+        # beyond theta_ss on the far side from the plate's angle at the step: the step's
+        # direction for a plate at rest; a step taken while the plate still moves towards
+        # the previous reference may leave it on the other side of the new one
+        side = np.sign(th_ss - th[0]) if abs(th_ss - th[0]) > band else np.sign(step)
+        over = max(0.0, float(np.max((th - th_ss) * side)))
         u_ss = rec.u[k1 - n_ss : k1]
         out.append(
             StepMetrics(

@@ -52,6 +52,19 @@ def test_metrics_on_a_known_response() -> None:
     assert m.ss_error_deg == pytest.approx(12.0 - np.mean(th[-20:]))
 
 
+def test_overshoot_of_a_step_taken_while_the_plate_still_moves() -> None:
+    """r 98 -> 94 while the plate climbs from 85 towards 98: it approaches 94 from below, so
+    only an excursion above 94 is an overshoot (not its start 9 deg below)."""
+    n0, n = 20, 80
+    r = np.r_[np.full(n0, 98.0), np.full(n, 94.0)]
+    k = np.arange(n)
+    th = 94.0 - 9.0 * np.exp(-k / 3.0)
+    th[12] = 94.3  # a bump above the new reference
+    m = step_metrics(synthetic(np.r_[np.full(n0, 85.0), th], r, np.zeros(n0 + n)))[0]
+    assert m.step_deg == -4.0
+    assert m.overshoot_deg == pytest.approx(94.3 - np.mean(th[-20:]), abs=1e-9)
+
+
 def test_damping_optimum_ratios() -> None:
     g = damping_optimum(P)
     m = P.motor

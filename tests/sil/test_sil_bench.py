@@ -117,7 +117,7 @@ def test_robustness_three_plants_limits(robust: dict) -> None:
     assert len(robust["rows"]) == 3 * 3 * 2  # draws x scenarios x controllers
 
 
-@pytest.mark.xfail(strict=True, reason=KNOWN_GAP + "; overshoot up to 1.4 deg on drawn plants")
+@pytest.mark.xfail(strict=True, reason=KNOWN_GAP + "; overshoot up to 0.32 deg on drawn plants")
 def test_robustness_three_plants_settling(robust: dict) -> None:
     w = robust["worst"]["tom"]
     assert w["worst_settling_ms"] <= 100.0 and w["worst_overshoot_deg"] <= 0.2, w
