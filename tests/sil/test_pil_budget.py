@@ -95,8 +95,9 @@ def test_stack_and_size(report: dict[str, Any]) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="issue 7 gap: the static bound of etc_law (~0.84 M instructions: the boxes of a leaf's "
-    "candidates all share a point, so no early exit is certified) and the adversarial etc_step "
-    "worst (~88 k) exceed the 0.4 ms budget of 35 840 instructions on the S32K144",
+    "candidates all share a point, so no early exit is certified; twice that per etc_step with "
+    "the reference governor's second call) and the adversarial etc_step worst (~88 k) exceed "
+    "the 0.4 ms budget of 35 840 instructions on the S32K144",
 )
 def test_worst_case_fits_the_budget_on_s32k144(report: dict[str, Any]) -> None:
     """The larger of the measured worst and the static bound, at 112 MHz and CPI 1.25."""
