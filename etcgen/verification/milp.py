@@ -15,6 +15,10 @@ program small without excluding any feasible path. Big-M constants come from the
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,6 +51,21 @@ class MinTimeResult:
     steps: int | None  # None: not reachable within the horizon limit
     inputs_du: Array  # the optimal du sequence (empty when unreachable)
     status: str
+
+
+@contextlib.contextmanager
+def stdout_to_stderr() -> Iterator[None]:
+    """File descriptor 1 goes to stderr for the block: HiGHS (1.12, inside scipy) prints
+    "HighsMipSolverData::transformNewIntegerFeasibleSolution tmpSolver.run();" to stdout
+    whatever its output options, which would corrupt `etcgen verify --json`."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _state_box(model: PWAModel, p: ThrottleParams) -> tuple[Array, Array]:
@@ -242,13 +261,14 @@ def _solve(
         for key, v in co.items():
             C[q, key] = v
         lo_v[q], hi_v[q] = lo_, hi_
-    res = milp(
-        np.zeros(nv),
-        constraints=LinearConstraint(C.tocsr(), lo_v, hi_v),
-        integrality=integrality,
-        bounds=Bounds(lb, ub),
-        options={"time_limit": time_limit_s},
-    )
+    with stdout_to_stderr():
+        res = milp(
+            np.zeros(nv),
+            constraints=LinearConstraint(C.tocsr(), lo_v, hi_v),
+            integrality=integrality,
+            bounds=Bounds(lb, ub),
+            options={"time_limit": time_limit_s},
+        )
     if res.status == 0 and res.x is not None:
         return FEASIBLE, np.array([res.x[idx[("du", k)]] for k in range(N)])
     if res.status == 2:  # HiGHS proved infeasibility

@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
 from etcgen.config import load_params
 from etcgen.model.pwa import PWAModel
-from etcgen.verification.milp import INFEASIBLE, Target, min_steps, reachable_within
+from etcgen.verification.milp import (
+    INFEASIBLE,
+    Target,
+    min_steps,
+    reachable_within,
+    stdout_to_stderr,
+)
 from sil.validation import hold_voltage
 
 P = load_params()
@@ -61,3 +69,14 @@ def test_larger_steps_take_no_fewer_steps() -> None:
     n = [min_steps(P, MODEL, x0, 40.0 + s, T0, max_steps=6).steps for s in (0.3, 1.0, 2.0)]
     assert None not in n
     assert n == sorted(n)
+
+
+def test_solver_output_on_stdout_goes_to_stderr(capfd: pytest.CaptureFixture[str]) -> None:
+    """A C-level write to stdout inside the MILP block (HiGHS prints one regardless of its
+    options) lands on stderr, so `etcgen verify --json` stays parseable; stdout is back after."""
+    with stdout_to_stderr():
+        os.write(1, b"solver noise\n")
+    os.write(1, b"after\n")
+    out, err = capfd.readouterr()
+    assert "solver noise" in err and "solver noise" not in out
+    assert out == "after\n"
