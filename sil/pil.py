@@ -562,10 +562,6 @@ def bad_step_inputs(p: ThrottleParams) -> list[tuple[float, float]]:
     return [*pairs, (hi + 1.0, good), (good, lo - 1.0), (beyond, good)]
 
 
-def _law_runs(session: PilSession, X: NDArray[np.float64]) -> NDArray[np.int64]:
-    return _law_calls(session, X)[0]
-
-
 def _law_calls(
     session: PilSession, X: NDArray[np.float64]
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -670,7 +666,7 @@ def worst_case_report(
     states = adversarial_states(art, np.zeros((0, 5)), np.random.default_rng(seed), n)
     X = np.vstack(list(states.values()))
     with PilSession(elf) as session:
-        costs = fit_costs(count_ops(t, X), _law_runs(session, X))
+        costs = fit_costs(count_ops(t, X), _law_calls(session, X)[0])
         first = refined_bound(t, costs, n.refine_nodes)
         deep = np.array(first["deep_states"], dtype=float).reshape(-1, 5)
         states["deepest"] = np.clip(

@@ -23,8 +23,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
-from etcgen.config import stored_params
+from etcgen.config import ThrottleParams, stored_params
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.augmented import AugmentedSystem
 from etcgen.synthesis.law import ReferenceLaw
@@ -37,8 +38,17 @@ GRID_R = 13
 #: Step grid of the covered-step search (deg) and its limit.
 STEP_GRID_DEG = 0.05
 STEP_LIMIT_DEG = 30.0
+#: Start angles this close to an LH band edge are skipped (two holding voltages there).
+EDGE_DEG = 1e-6
 
 _CACHE: dict[str, float] = {}
+
+
+def off_lh_edges(p: ThrottleParams, theta: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """False for angles within EDGE_DEG of an LH band edge: a plate resting exactly there has
+    two holding voltages (the spring jumps), so rest-step grids skip it."""
+    edges = np.array([p.lh_low_deg, p.lh_high_deg])
+    return np.all(np.abs(theta[:, None] - edges[None, :]) > EDGE_DEG, axis=1)
 
 
 def largest_rest_step_deg(
@@ -50,9 +60,7 @@ def largest_rest_step_deg(
     t = aug.params.travel
     ds = np.arange(STEP_GRID_DEG, limit + 1e-9, STEP_GRID_DEG)
     th0 = r - side * ds
-    edges = np.array([aug.params.lh_low_deg, aug.params.lh_high_deg])
-    keep = (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg)
-    keep &= np.all(np.abs(th0[:, None] - edges[None, :]) > 1e-6, axis=1)
+    keep = (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg) & off_lh_edges(aug.params, th0)
     ds, th0 = ds[keep], th0[keep]
     if ds.size == 0:
         return 0.0

@@ -128,9 +128,8 @@ class ControlStep:
         r_gov = governed_reference(theta, r_f, self.governor_deg)
         if r_gov is None:
             return 0.0, OUTSIDE, False
-        t = self.p.travel
         xg = self.xbar.copy()
-        xg[4] = min(max(r_gov, t.theta_min_deg), t.theta_max_deg)
+        xg[4] = self.prefilter.clamp(r_gov)  # to the travel, as r
         du, status = self.law(xg)
         return du, status, status >= 0
 

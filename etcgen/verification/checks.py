@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from etcgen.config import stored_params
-from etcgen.control.governor import largest_rest_step_deg
+from etcgen.control.governor import largest_rest_step_deg, off_lh_edges
 from etcgen.control.prefilter import Prefilter
 from etcgen.geometry import Polytope
 from etcgen.synthesis.artifact import ControllerArtifact
@@ -47,7 +47,6 @@ XI_SLACK = 1e-7
 STAY_STEPS = 200
 REST_GRID_DEG = 0.05
 REST_STEP_DEG = 2.0
-EDGE_DEG = 1e-6
 PREFILTER_STEPS_DEG = (0.2, 1.0, 2.0, 5.0, 10.0, 15.0)
 PREFILTER_SAMPLES = 80  # 400 ms
 #: States of the optimality check lie this far inside their region (internal units).
@@ -209,9 +208,8 @@ class Verifier:
             row = {"r_deg": float(r)}
             for side, name in ((1.0, "up"), (-1.0, "down")):
                 th0 = r - side * ds  # start angle; the step is r - th0 = side * d
-                inside = (
-                    (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg) & self._not_on_edge(th0)
-                )
+                inside = (th0 >= t.theta_min_deg) & (th0 <= t.theta_max_deg)
+                inside &= off_lh_edges(self.aug.params, th0)
                 X = self.resting(th0[inside], np.full(inside.sum(), r))
                 _, lev = self.apply(X)
                 miss = ds[inside][lev < 0]
@@ -220,13 +218,6 @@ class Verifier:
                 row[name] = float(self._largest(r, side))
             largest.append(row)
         return {"r_grid": n_r, "uncovered": gaps, "largest_step": largest, "passed": not gaps}
-
-    def _not_on_edge(self, theta: Array) -> NDArray[np.bool_]:
-        """False for start angles within EDGE_DEG of an LH band edge: a plate resting exactly
-        on the edge has two holding voltages (the spring jumps there), so the grid skips it."""
-        p = self.aug.params
-        edges = np.array([p.lh_low_deg, p.lh_high_deg])
-        return np.all(np.abs(theta[:, None] - edges[None, :]) > EDGE_DEG, axis=1)
 
     def _largest(self, r: float, side: float, limit: float = 30.0) -> float:
         """Largest d on the 0.05 deg grid with every rest step d' <= d covered (towards r)."""
