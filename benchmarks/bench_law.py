@@ -209,7 +209,8 @@ def main() -> None:
         art.meta["param_hash"],
     )
     c, _ = run_states(exe, X)
-    back_to_back(LawModel(build_tables(art, args.numeric)), c, X, cat)
+    model = LawModel(build_tables(art, args.numeric), budget=manifest["work_budget"])
+    back_to_back(model, c, X, cat)
     if not args.no_reference:
         against_reference(art, c, X, cat)
     host_speed(exe, X, c)

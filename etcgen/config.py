@@ -134,6 +134,11 @@ class Design:
 
 
 @dataclass(frozen=True)
+class Firmware:
+    law_work_budget: int = _num(0, 2**31, "work units (Cortex-M4 instructions) per step, 0: none")
+
+
+@dataclass(frozen=True)
 class Ukf:
     alpha: float = _num(0.0, 1.0, "1", lo_open=True)
     beta: float = _num(0.0, 10.0, "1")
@@ -165,6 +170,7 @@ SECTIONS: dict[str, type] = {
     "prefilter": Prefilter,
     "design": Design,
     "ukf": Ukf,
+    "firmware": Firmware,
 }
 
 
@@ -193,6 +199,7 @@ class ThrottleParams:
     prefilter: Prefilter
     design: Design
     ukf: Ukf
+    firmware: Firmware
 
     # ---- derived constants (paper symbols) -------------------------------------------------
     @property

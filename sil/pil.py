@@ -657,16 +657,18 @@ def worst_case_report(
     adversarial instructions of etc_law and etc_step, per-operation costs measured on them,
     the static bound of etc_law (box depth, and with early exits certified over sub-cells), an
     exact trace cross-check, image size and stack depth, the time at every MCU profile."""
+    from etcgen.codegen.law_c import c_budget
     from etcgen.codegen.law_cost import count_ops, fit_costs, refined_bound, static_bound
     from etcgen.codegen.law_tables import build_tables
 
     n = sizes or AdversarialSizes()
     t = build_tables(art, "fixed")
+    budget = c_budget(p.firmware.law_work_budget)
     elf = build_firmware(p, out_dir, controller_dir)
     states = adversarial_states(art, np.zeros((0, 5)), np.random.default_rng(seed), n)
     X = np.vstack(list(states.values()))
     with PilSession(elf) as session:
-        costs = fit_costs(count_ops(t, X), _law_calls(session, X)[0])
+        costs = fit_costs(count_ops(t, X, budget), _law_calls(session, X)[0])
         first = refined_bound(t, costs, n.refine_nodes)
         deep = np.array(first["deep_states"], dtype=float).reshape(-1, 5)
         states["deepest"] = np.clip(
@@ -675,7 +677,7 @@ def worst_case_report(
         m = _measure(session, states, p, n.steps, governor_step_deg(art))
         runs, _, every = _run_scenarios(session, scenarios, ["tom"], p)
     X = np.vstack(list(states.values()))
-    costs = fit_costs(count_ops(t, X), m.law)
+    costs = fit_costs(count_ops(t, X, budget), m.law)
     refined = refined_bound(t, costs, n.refine_nodes)
     refined.pop("deep_states")
     box = static_bound(t.index, t.quant.qmax, costs)
@@ -688,8 +690,31 @@ def worst_case_report(
         costs,
         box,
         refined,
+        budget_bound(t, costs, budget, m.law_calls),
         _cross_check(elf, X[top], m.law[top]),
     )
+
+
+def budget_bound(t: Any, costs: Any, budget: int, calls: int) -> dict[str, Any]:
+    """The most instructions the law's searches of one etc_step can take under the work budget
+    (shared by its ``calls`` etc_law calls): each call's fixed part and set overheads, plus the
+    budget priced at the largest ratio of a measured per-operation cost to the work units the C
+    code charges for it (etcgen/codegen/law_cost.py: the units are the default costs)."""
+    from etcgen.codegen.law_cost import work_costs
+
+    units = work_costs(t)
+    ops = ("nodes", "candidates", "coords", "box_pass", "rows")
+    ratio = max(getattr(costs, op) / max(getattr(units, op), 1) for op in ops)
+    per_call = costs.fixed + costs.sets * len(t.index.sets)
+    searched = int(np.ceil(ratio * budget))
+    return {
+        "budget": budget,
+        "units": {op: getattr(units, op) for op in ("sets", *ops)},
+        "largest_cost_ratio": ratio,
+        "calls": calls,
+        "etc_law": per_call + searched,
+        "instructions": calls * per_call + searched,
+    }
 
 
 def _assemble(
@@ -700,6 +725,7 @@ def _assemble(
     costs: Any,
     box: dict[str, Any],
     refined: dict[str, Any],
+    budgeted: dict[str, Any],
     cross: dict[str, Any],
 ) -> dict[str, Any]:
     from etcgen.codegen.mcu import load_profiles
@@ -712,11 +738,12 @@ def _assemble(
     once = ~m.governable if (~m.governable).any() else np.ones_like(m.governable)
     step_rest = int(np.max((m.steps - m.step_law)[once], initial=0))
     law_bound = min(int(box["instructions"]), int(refined["instructions"]))
+    step_law = min(m.law_calls * law_bound, int(budgeted["instructions"]))
     adv_step = int(max(m.steps.max(initial=0), m.bad_steps.max(initial=0)))
     figures = {
         "scenario_worst": int(max(scenario_steps, default=0)),
         "adversarial_worst": adv_step,
-        "static_bound": m.law_calls * law_bound + step_rest,
+        "static_bound": step_law + step_rest,
     }
     worst = max(figures.values()) + RESOLUTION
     return {
@@ -733,13 +760,15 @@ def _assemble(
             "etc_step_governed_calls": int(m.governable.sum()),
         },
         "static_bound": {
-            "etc_law": law_bound,
-            "etc_step": m.law_calls * law_bound + step_rest,
+            "etc_law": min(law_bound, int(budgeted["etc_law"])),
+            "etc_step": step_law + step_rest,
             "law_calls_per_step": m.law_calls,
             "box_depth": box,
             "refined": refined,
-            "note": "etc_step = the etc_law bound x the law calls a step makes at most (2 with "
-            "the reference governor) + the most etc_step measured beyond its etc_law",
+            "work_budget": budgeted,
+            "note": "etc_step = the smaller of the index bound x the law calls a step makes at "
+            "most (2 with the reference governor) and the work budget's bound, + the most "
+            "etc_step measured beyond its etc_law",
         },
         "costs": costs.as_dict(),
         "cross_check": cross,

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from etcgen import __version__
-from etcgen.codegen.law_c import CTable, law_sources
+from etcgen.codegen.law_c import CTable, c_budget, law_sources
 from etcgen.codegen.law_tables import STRICT_DELTA, LawTables, build_tables
 from etcgen.codegen.render import render, write_files
 from etcgen.codegen.step_c import step_sources
@@ -131,7 +131,7 @@ def emit(
     report (``tests/``, see :mod:`etcgen.kit`)."""
     p = _params(art, params)
     t = build_tables(art, numeric)
-    files, layout = law_sources(art, t, with_step=True)
+    files, layout = law_sources(art, t, with_step=True, work_budget=p.firmware.law_work_budget)
     files.update(ukf_sources(p))
     files.update(step_sources(art, p))
     files["main.c"] = render(
@@ -142,7 +142,8 @@ def emit(
     )
     test_section = _with_tests(art, t, p, files) if tests else None
     manifest = law_manifest(art, t, layout, files)
-    manifest["step_param_hash"] = p.hash()  # the UKF / step / prefilter parameters
+    manifest["step_param_hash"] = p.hash()  # the UKF / step / prefilter / firmware parameters
+    manifest["work_budget"] = c_budget(p.firmware.law_work_budget)
     if test_section is not None:
         manifest["tests"] = test_section
     files[MANIFEST] = json.dumps(manifest, indent=1, sort_keys=True) + "\n"

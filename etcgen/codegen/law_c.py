@@ -12,7 +12,9 @@ from typing import Any
 
 import numpy as np
 
+from etcgen.codegen.law_cost import work_costs
 from etcgen.codegen.law_index import BOX_OFFSET, BOX_SHIFT, NP
+from etcgen.codegen.law_model import UNLIMITED
 from etcgen.codegen.law_tables import (
     ETC_BAD_INPUT,
     ETC_OUTSIDE,
@@ -200,7 +202,30 @@ def law_layout(t: LawTables) -> list[CTable]:
     return [*row_tables(t), *polytope_tables(t), *index_tables(t)]
 
 
-def _context(art: ControllerArtifact, t: LawTables, tables: list[CTable]) -> dict[str, Any]:
+def c_budget(work_budget: int) -> int:
+    """The C constant ETC_WORK_BUDGET of a parameter file's ``firmware.law_work_budget``
+    (0: none, UINT32_MAX)."""
+    return UNLIMITED if work_budget <= 0 else int(work_budget)
+
+
+def _work_context(t: LawTables, work_budget: int) -> dict[str, Any]:
+    wc = work_costs(t)
+    return {
+        "w_set": wc.sets,
+        "w_node": wc.nodes,
+        "w_cand": wc.candidates,
+        "w_coord": wc.coords,
+        "w_pass": wc.box_pass,
+        "w_row": wc.rows,
+        "need_set": wc.need_set,
+        "need_cand": wc.need_candidate,
+        "work_budget": c_budget(work_budget),
+    }
+
+
+def _context(
+    art: ControllerArtifact, t: LawTables, tables: list[CTable], work_budget: int = 0
+) -> dict[str, Any]:
     q = t.quant
     total = sum(x.bytes for x in tables)
     summary = (
@@ -238,6 +263,7 @@ def _context(art: ControllerArtifact, t: LawTables, tables: list[CTable]) -> dic
         "bonus_f": float(t.bonus_f),
         "worst_tightening": t.worst_tightening,
         "target_margin": t.target_margin,
+        **_work_context(t, work_budget),
     }
     if t.fixed is not None:
         ctx["widths"] = list(t.fixed.widths)
@@ -246,13 +272,13 @@ def _context(art: ControllerArtifact, t: LawTables, tables: list[CTable]) -> dic
 
 
 def law_sources(
-    art: ControllerArtifact, t: LawTables, with_step: bool = False
+    art: ControllerArtifact, t: LawTables, with_step: bool = False, work_budget: int = 0
 ) -> tuple[dict[str, str], list[CTable]]:
     """({file name: text} of etc_controller.h, etc_law.h, etc_law.c; the table layout).
     ``with_step`` declares etc_ctx_t and etc_step in etc_controller.h (etc_step.c and the UKF
-    sources are then part of the directory)."""
+    sources are then part of the directory). ``work_budget``: ETC_WORK_BUDGET (0: none)."""
     tables = law_layout(t)
-    ctx = _context(art, t, tables)
+    ctx = _context(art, t, tables, work_budget)
     ctx["with_step"] = with_step
     names = ("etc_controller.h", "etc_law.h", "etc_law.c")
     return {name: render(f"{name}.j2", **ctx) for name in names}, tables

@@ -23,14 +23,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.codegen.law_index import MAX_DEPTH, NP, LawIndex, TreeSet, box_code, leaf_cells
+from etcgen.codegen.law_index import NP, LawIndex, TreeSet, box_code, leaf_cells
+from etcgen.codegen.law_model import OPS, WorkCosts
 from etcgen.codegen.law_tables import KIND_LOWER, KIND_STATE, KIND_UPPER, LawTables
 from etcgen.synthesis.augmented import I_R, I_TH
 
 IntArray = NDArray[np.int64]
-
-#: sets searched, tree nodes, candidates listed, box coordinates compared, boxes passed, rows.
-OPS = ("sets", "nodes", "candidates", "coords", "box_pass", "rows")
 
 
 @dataclass(frozen=True)
@@ -82,121 +80,22 @@ def fit_costs(counts: dict[str, IntArray], measured: IntArray) -> LawCosts:
 # ---- the walk ----------------------------------------------------------------------------------
 
 
-def _descend(g: TreeSet, P: IntArray) -> tuple[IntArray, IntArray]:
-    """(leaf, nodes visited) per state."""
-    node = np.full(P.shape[0], g.root, dtype=np.int64)
-    depth = np.zeros(P.shape[0], dtype=np.int64)
-    for _ in range(MAX_DEPTH + 1):
-        inner = node >= 0
-        if not inner.any():
-            break
-        i = np.flatnonzero(inner)
-        n = node[i]
-        right = P[i, g.axis[n]] >= g.thr[n]
-        node[i] = g.child[n, right.astype(np.int64)]
-        depth[i] += 1
-    return -node - 1, depth
-
-
-def _box_walk(code: IntArray, box: IntArray) -> tuple[NDArray[np.bool_], IntArray]:
-    """(passes, coordinates compared) per (state, item): the test stops at the first
-    coordinate outside."""
-    inside = (code[:, None, :] >= box[None, :, :, 0]) & (code[:, None, :] <= box[None, :, :, 1])
-    ok: NDArray[np.bool_] = np.asarray(inside.all(axis=2))
-    first_out = np.argmin(inside, axis=2)
-    return ok, np.where(ok, inside.shape[2], first_out + 1).astype(np.int64)
-
-
-def _row_walk(t: LawTables, hp: IntArray, V: NDArray[Any], xi: bool) -> tuple[Any, IntArray]:
-    """(all rows held and the interval is non-empty, rows evaluated) of one polytope whose
-    rows are the hyperplanes ``hp`` with values V (states, rows)."""
-    kind = t.forms.kind[hp]
-    fail = (kind[None, :] == KIND_STATE) & (V < 0)
-    if not xi:
-        if t.fixed is not None:
-            sh = t.fixed.sh[hp][None, :]
-            top: Any = np.int64(t.du_max_q)
-            up = np.where(kind == KIND_UPPER, V >> sh, top)
-            dn = np.where(kind == KIND_LOWER, -((-V) >> sh), -top)
-        else:
-            top = np.float32(t.du_max_f)
-            up = np.where(kind == KIND_UPPER, V, top)
-            dn = np.where(kind == KIND_LOWER, V, -top)
-        U = np.minimum.accumulate(np.minimum(up, top), axis=1)
-        L = np.maximum.accumulate(np.maximum(dn, -top), axis=1)
-        fail = fail | (L > U)
-    stop = fail.any(axis=1)
-    first = np.argmax(fail, axis=1)
-    return ~stop, np.where(stop, first + 1, hp.size)
-
-
-@dataclass
-class _SetWalk:
-    """Per (state, item) of one set: listed, box, rows, accepted."""
-
-    listed: NDArray[np.bool_]
-    box_ok: NDArray[np.bool_]
-    coords: IntArray
-    rows: IntArray
-    ok: NDArray[np.bool_]
-    nodes: IntArray
-
-
-def _walk_set(t: LawTables, s: int, Q: IntArray, P: IntArray, X32: NDArray[Any]) -> _SetWalk:
+def count_ops(t: LawTables, X_si: NDArray[Any], budget: int | None = None) -> dict[str, IntArray]:
+    """Operation counts (``OPS``) of the C law per state, as the C code runs (with the work
+    budget ``budget``, None: unlimited): the search walk of ``LawModel.search``."""
     from etcgen.codegen.law_model import LawModel
 
-    g = t.index.sets[s]
-    xi = s == 0
-    leaf, nodes = _descend(g, P)
-    listed = g.members()[leaf] if g.items.size else np.zeros((P.shape[0], 0), dtype=bool)
-    boxes = t.index.xi_box if xi else t.index.region_box
-    code = box_code(P)[:, t.index.box_perm]
-    box_ok, coords = _box_walk(code, boxes[g.items].astype(np.int64))
-    rows = np.zeros(listed.shape, dtype=np.int64)
-    ok = np.zeros(listed.shape, dtype=bool)
-    model = LawModel.__new__(LawModel)
-    model.t, model.fixed = t, t.fixed is not None
-    for c, k in enumerate(g.items.tolist()):
-        hp = t.store.polytope_refs(xi, int(k))
-        V = model._values(hp, Q, X32)
-        ok[:, c], rows[:, c] = _row_walk(t, hp, V, xi)
-    return _SetWalk(listed, box_ok, coords, rows, ok, nodes)
+    return LawModel(t, budget=budget).search(X_si).counts
 
 
-def count_ops(t: LawTables, X_si: NDArray[Any]) -> dict[str, IntArray]:
-    """Operation counts (``OPS``) of the C law per state, as the C code runs."""
-    X = np.atleast_2d(np.asarray(X_si, dtype=np.float64))
-    good, X32, Q = t.quant.quantize(X)
-    X32 = np.where(good[:, None], X32, np.float32(0)).astype(np.float32)
-    P = np.column_stack([Q, Q[:, I_R] - Q[:, I_TH]])
-    n = X.shape[0]
-    out = {op: np.zeros(n, dtype=np.int64) for op in OPS}
-    walks = [_walk_set(t, s, Q, P, X32) for s in range(len(t.index.sets))]
-    # X^I: the candidates up to the first accepted one
-    w = walks[0]
-    hit = w.listed & w.box_ok & w.ok
-    in_xi = hit.any(axis=1)
-    upto = np.where(in_xi, np.argmax(hit, axis=1) + 1, w.listed.shape[1])
-    upto_m = np.arange(w.listed.shape[1])[None, :] < upto[:, None]
-    _add(out, w, good, w.listed & upto_m)
-    found = np.zeros(n, dtype=bool)
-    for s in range(1, len(walks)):
-        w = walks[s]
-        searched = good & ~found & (in_xi if s == 1 else True)
-        _add(out, w, searched, w.listed)
-        found |= searched & (w.listed & w.box_ok & w.ok).any(axis=1)
-    return out
-
-
-def _add(out: dict[str, IntArray], w: _SetWalk, searched: Any, listed: Any) -> None:
-    """Add one set's work for the states ``searched`` over the listed items ``listed``."""
-    m = listed & np.asarray(searched)[:, None]
-    out["sets"] += np.asarray(searched, dtype=np.int64)
-    out["nodes"] += np.where(searched, w.nodes, 0)
-    out["candidates"] += m.sum(axis=1)
-    out["coords"] += np.where(m, w.coords, 0).sum(axis=1)
-    out["box_pass"] += (m & w.box_ok).sum(axis=1)
-    out["rows"] += np.where(m & w.box_ok, w.rows, 0).sum(axis=1)
+def work_costs(t: LawTables, costs: LawCosts | None = None) -> WorkCosts:
+    """The work units the C law counts per operation (``costs``, default ``DEFAULT_COSTS``)
+    and the deepest leaf of any set (the descent it reserves)."""
+    c = DEFAULT_COSTS if costs is None else costs
+    if c.rows < 1:
+        raise ValueError("law costs: a row must cost at least one work unit")
+    depth = max((int(leaf_depths(g).max(initial=0)) for g in t.index.sets), default=0)
+    return WorkCosts(c.sets, c.nodes, c.candidates, c.coords, c.box_pass, c.rows, depth)
 
 
 # ---- the static bound --------------------------------------------------------------------------

@@ -4,13 +4,20 @@ Fixed point: the same int32 quantisation and int64 sums (numpy int64 never overf
 accumulation bound is checked at emit time), floor / ceil shifts (numpy's >> of a signed integer
 is the floor), the same integer interval, zero and width rules. Float32: the same float32
 operations in the same order (numpy float32 arithmetic rounds every operation to float32, as the
-C code compiled with -ffp-contract=off and FLT_EVAL_METHOD 0 does). The C code's early exits
-(a failed state row, an interval that became empty) do not change any result and are not modelled.
+C code compiled with -ffp-contract=off and FLT_EVAL_METHOD 0 does).
+
+The search is modelled operation by operation (``LawModel.search``): per set the tree descent,
+per listed candidate the box test up to its first coordinate outside, then the rows up to the
+C code's early exit (a failed state row, an interval that became empty). These counts are the
+law's work, in instructions of the cost model ``law_cost.DEFAULT_COSTS``; with a work budget
+(``budget``, the C constant ETC_WORK_BUDGET) the search stops, exactly as the C code does, before
+the first set descent or candidate whose worst case would exceed it: the level being searched
+keeps the best region found so far, none found is ETC_OUTSIDE, and ``truncated`` says so.
 
 ``LawModel(tables)(X_si)`` returns a :class:`etcgen.synthesis.law.LawResult` like the reference
 law: du (V, the float32 value), level (or ETC_OUTSIDE / ETC_BAD_INPUT) and region (-1 if none).
-``full_scan=True`` ignores the trees (every polytope of a level is a candidate), for checking
-that the index does not change the law.
+``full_scan=True`` ignores the trees (every polytope of a level is a candidate) and the budget,
+for checking that the index does not change the law.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.codegen.law_index import TreeSet, box_code
+from etcgen.codegen.law_index import NP, TreeSet, box_code
 from etcgen.codegen.law_tables import (
     ETC_BAD_INPUT,
     ETC_OUTSIDE,
@@ -36,6 +43,36 @@ from etcgen.synthesis.law import LawResult
 IntArray = NDArray[np.int64]
 #: States x stacked rows evaluated at once (memory ~ 8 bytes each).
 BLOCK = 2_000_000
+#: Operation counts of a search: sets searched, tree nodes, candidates listed, box coordinates
+#: compared, boxes passed, rows evaluated (``law_cost.OPS``).
+OPS = ("sets", "nodes", "candidates", "coords", "box_pass", "rows")
+#: No work budget (the C constant is then UINT32_MAX).
+UNLIMITED = 2**32 - 1
+
+
+@dataclass(frozen=True)
+class WorkCosts:
+    """Work units (instructions of the cost model) per operation, as the C law counts them,
+    and the worst cases it reserves before a set descent and before a candidate's box test."""
+
+    sets: int
+    nodes: int
+    candidates: int
+    coords: int
+    box_pass: int
+    rows: int  # >= 1
+    max_depth: int  # deepest leaf of any set
+
+    @property
+    def need_set(self) -> int:
+        """A set's descent at most."""
+        return self.sets + self.nodes * self.max_depth
+
+    @property
+    def need_candidate(self) -> int:
+        """A candidate's box test (every coordinate) and its pass; its rows are checked one
+        by one against the budget."""
+        return self.candidates + NP * self.coords + self.box_pass
 
 
 @dataclass(frozen=True)
@@ -45,17 +82,50 @@ class _Stack:
     hp: IntArray
     kind: IntArray
     starts: IntArray
+    sizes: IntArray
+    local: IntArray  # position of each stacked row in its polytope
+    seg: IntArray  # polytope (position in the set) of each stacked row
     box: NDArray[np.int64]  # (items, 6, 2)
     member: NDArray[np.bool_]  # (leaves, items)
 
 
-class LawModel:
-    """The C law of ``tables`` in numpy."""
+@dataclass
+class _SetWalk:
+    """Per (state, item) of one set: the C code's operations and results."""
 
-    def __init__(self, tables: LawTables, full_scan: bool = False) -> None:
+    listed: NDArray[np.bool_]
+    coords: IntArray
+    box_ok: NDArray[np.bool_]
+    rows: IntArray
+    ok: NDArray[np.bool_]  # box holds, every row holds and the interval is non-empty
+    lo: NDArray[Any]
+    hi: NDArray[Any]
+    nodes: IntArray  # per state
+
+
+@dataclass
+class LawSearch:
+    """The law's result with the work of its search per state."""
+
+    result: LawResult
+    counts: dict[str, IntArray]  # per ``OPS``
+    work: IntArray  # work units spent (the C code's etc_law_work())
+    truncated: NDArray[np.bool_]  # the budget stopped the search (etc_law_truncated())
+
+
+class LawModel:
+    """The C law of ``tables`` in numpy, with the work budget ``budget`` (None: unlimited)."""
+
+    def __init__(
+        self, tables: LawTables, full_scan: bool = False, budget: int | None = None
+    ) -> None:
+        from etcgen.codegen.law_cost import work_costs
+
         self.t = tables
         self.full_scan = full_scan
         self.fixed = tables.fixed is not None
+        self.budget = UNLIMITED if budget is None or full_scan else int(budget)
+        self.costs = work_costs(tables)
         self._stacks = [self._stack(0, g) for g in tables.index.sets[:1]]
         self._stacks += [self._stack(1, g) for g in tables.index.sets[1:]]
 
@@ -67,11 +137,15 @@ class LawModel:
             raise ValueError("a polytope without rows")  # pragma: no cover
         hp = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
         kind = self.t.forms.kind[hp]
-        sizes = [p.size for p in parts]
-        starts = np.r_[0, np.cumsum(sizes)[:-1]].astype(np.int64) if sizes else hp[:0]
+        sizes = np.array([p.size for p in parts], dtype=np.int64)
+        starts = np.r_[0, np.cumsum(sizes)[:-1]].astype(np.int64) if sizes.size else hp[:0]
+        seg = np.repeat(np.arange(sizes.size), sizes).astype(np.int64)
+        local = np.arange(hp.size, dtype=np.int64) - starts[seg] if hp.size else hp[:0]
         member = g.members() if g.items.size else np.zeros((g.n_leaves, 0), dtype=bool)
         box = boxes[g.items].astype(np.int64) if g.items.size else np.zeros((0, 6, 2), np.int64)
-        return _Stack(hp.astype(np.int64), kind.astype(np.int64), starts, box, member)
+        return _Stack(
+            hp.astype(np.int64), kind.astype(np.int64), starts, sizes, local, seg, box, member
+        )
 
     # ---- rows -------------------------------------------------------------------------------
     def _values(self, hp: IntArray, Q: IntArray, X32: NDArray[np.float32]) -> NDArray[Any]:
@@ -92,73 +166,76 @@ class LawModel:
             B = (B + h[None, :, j] * X32[:, j : j + 1]).astype(np.float32)
         return B
 
-    def _bounds(self, st: _Stack, V: NDArray[Any]) -> tuple[NDArray[np.bool_], ...]:
-        """(state rows hold, lo, hi) per (state, polytope)."""
+    def _row_bounds(self, st: _Stack, V: NDArray[Any]) -> tuple[IntArray, IntArray]:
+        """(upper, lower) du bound of every row as an ordered int64 key (state rows: the du
+        box), clipped to one beyond the box: the running min / max and their comparison are
+        the C code's."""
         kind = st.kind[None, :]
-        bad = np.logical_or.reduceat((kind == KIND_STATE) & (V < 0), st.starts, axis=1)
         if self.fixed:
             f = self.t.fixed
             assert f is not None
-            sh = f.sh[st.hp][None, :]
             top = np.int64(self.t.du_max_q)
-            up = np.where(kind == KIND_UPPER, V >> sh, top)
-            dn = np.where(kind == KIND_LOWER, -((-V) >> sh), -top)
-            hi = np.minimum(np.minimum.reduceat(up, st.starts, axis=1), top)
-            lo = np.maximum(np.maximum.reduceat(dn, st.starts, axis=1), -top)
-        else:
-            top32 = np.float32(self.t.du_max_f)
-            up = np.where(kind == KIND_UPPER, V, top32).astype(np.float32)
-            dn = np.where(kind == KIND_LOWER, V, -top32).astype(np.float32)
-            hi = np.minimum(np.minimum.reduceat(up, st.starts, axis=1), top32)
-            lo = np.maximum(np.maximum.reduceat(dn, st.starts, axis=1), -top32)
-        return ~bad, lo, hi
+            sh = f.sh[st.hp][None, :]
+            up = np.where(kind == KIND_UPPER, np.clip(V >> sh, -top - 1, top), top)
+            dn = np.where(kind == KIND_LOWER, np.clip(-((-V) >> sh), -top, top + 1), -top)
+            return up.astype(np.int64), dn.astype(np.int64)
+        top32 = np.float32(self.t.du_max_f)
+        up32 = np.where(kind == KIND_UPPER, np.minimum(V, top32), top32).astype(np.float32)
+        dn32 = np.where(kind == KIND_LOWER, np.maximum(V, -top32), -top32).astype(np.float32)
+        return _f32_key(up32), _f32_key(dn32)
 
-    def _candidates(self, s: int, st: _Stack, P: IntArray) -> NDArray[np.bool_]:
-        """(states, items): in the state's leaf (all if full_scan) and inside the item's box."""
-        g = self.t.index.sets[s]
+    def _rows(
+        self, st: _Stack, V: NDArray[Any], xi: bool
+    ) -> tuple[IntArray, NDArray[np.bool_], NDArray[Any], NDArray[Any]]:
+        """Per (state, polytope): rows evaluated up to the early exit, all held (and the
+        interval non-empty), and the interval [lo, hi] (du quanta or volts)."""
+        n = V.shape[0]
+        exit_ = (st.kind[None, :] == KIND_STATE) & (V < 0)
+        lo: NDArray[Any] = np.zeros((n, st.sizes.size))
+        hi: NDArray[Any] = np.zeros((n, st.sizes.size))
+        if not xi:
+            up, dn = self._row_bounds(st, V)
+            off = st.seg[None, :] << 34  # each polytope's running bounds start afresh
+            U = np.minimum.accumulate(up - off, axis=1) + off
+            L = np.maximum.accumulate(dn + off, axis=1) - off
+            exit_ |= L > U
+            last = st.starts + st.sizes - 1
+            lo, hi = self._from_key(L[:, last]), self._from_key(U[:, last])
+        pos = np.where(exit_, st.local[None, :], np.int64(2**40))
+        first = np.minimum.reduceat(pos, st.starts, axis=1)
+        ok = first >= st.sizes[None, :]
+        return np.where(ok, st.sizes[None, :], first + 1), ok, lo, hi
+
+    def _from_key(self, K: IntArray) -> NDArray[Any]:
+        if self.fixed:
+            return K
+        return _key_f32(K)
+
+    def _walk(self, s: int, Q: IntArray, P: IntArray, X32: NDArray[np.float32]) -> _SetWalk:
+        st, g = self._stacks[s], self.t.index.sets[s]
+        n, m = Q.shape[0], g.items.size
         if self.full_scan:
-            cand = np.ones((P.shape[0], g.items.size), dtype=bool)
+            listed = np.ones((n, m), dtype=bool)
         else:
-            cand = st.member[g.leaf_of(P)]
+            listed = st.member[g.leaf_of(P)] if m else np.zeros((n, 0), dtype=bool)
         code = box_code(P)[:, self.t.index.box_perm][:, None, :]
-        inside = np.all((code >= st.box[None, :, :, 0]) & (code <= st.box[None, :, :, 1]), axis=2)
-        return cand & inside
+        inside = (code >= st.box[None, :, :, 0]) & (code <= st.box[None, :, :, 1])
+        box_ok: NDArray[np.bool_] = np.asarray(inside.all(axis=2))
+        coords = np.where(box_ok, inside.shape[2], np.argmin(inside, axis=2) + 1)
+        rows = np.zeros((n, m), dtype=np.int64)
+        ok = np.zeros((n, m), dtype=bool)
+        lo: NDArray[Any] = np.zeros((n, m), dtype=np.int64 if self.fixed else np.float32)
+        hi = lo.copy()
+        if st.hp.size:
+            for sl in self._chunks(n, st.hp.size):
+                r, o, a, b = self._rows(st, self._values(st.hp, Q[sl], X32[sl]), s == 0)
+                rows[sl], ok[sl], lo[sl], hi[sl] = r, o, a, b
+        nodes = _depth(g, P)
+        return _SetWalk(listed, coords, box_ok, rows, ok & box_ok, lo, hi, nodes)
 
-    # ---- sets -------------------------------------------------------------------------------
     def _chunks(self, n: int, rows: int) -> list[slice]:
         step = max(1, BLOCK // max(1, rows))
         return [slice(i, min(n, i + step)) for i in range(0, n, step)]
-
-    def _in_xi(self, Q: IntArray, P: IntArray, X32: NDArray[np.float32]) -> NDArray[np.bool_]:
-        st = self._stacks[0]
-        out = np.zeros(Q.shape[0], dtype=bool)
-        if st.hp.size == 0:
-            return out
-        for sl in self._chunks(Q.shape[0], st.hp.size):
-            ok, _, _ = self._bounds(st, self._values(st.hp, Q[sl], X32[sl]))
-            out[sl] = np.any(ok & self._candidates(0, st, P[sl]), axis=1)
-        return out
-
-    def _best(
-        self, s: int, Q: IntArray, P: IntArray, X32: NDArray[np.float32], zero_rule: bool
-    ) -> tuple[IntArray, NDArray[Any]]:
-        """(region or -1, du in quanta (fixed) or volts (float32)) of set s per state."""
-        st = self._stacks[s]
-        g = self.t.index.sets[s]
-        region = np.full(Q.shape[0], -1, dtype=np.int64)
-        du: NDArray[Any] = np.zeros(Q.shape[0], dtype=np.int64 if self.fixed else np.float32)
-        if st.hp.size == 0:
-            return region, du
-        for sl in self._chunks(Q.shape[0], st.hp.size):
-            ok, lo, hi = self._bounds(st, self._values(st.hp, Q[sl], X32[sl]))
-            valid = ok & (lo <= hi) & self._candidates(s, st, P[sl])
-            score, mid = self._score(lo, hi, valid, zero_rule)
-            c = np.argmax(score, axis=1)  # the first maximum: ties to the earlier region
-            rows = np.arange(c.size)
-            found = valid[rows, c]
-            region[sl] = np.where(found, g.items[c], -1)
-            du[sl] = np.where(found, mid[rows, c], 0)
-        return region, du
 
     def _score(
         self, lo: NDArray[Any], hi: NDArray[Any], valid: NDArray[np.bool_], zr: bool
@@ -181,29 +258,119 @@ class LawModel:
         mid32 = np.where(zero, np.float32(0), (np.float32(0.5) * (lo + hi)).astype(np.float32))
         return score32, mid32.astype(np.float32)
 
-    # ---- the law ----------------------------------------------------------------------------
-    def __call__(self, X_si: NDArray[Any]) -> LawResult:
+    # ---- the search -------------------------------------------------------------------------
+    def _budget_walk(
+        self, w: _SetWalk, searched: NDArray[np.bool_], work: IntArray, xi: bool
+    ) -> tuple[NDArray[np.bool_], dict[str, IntArray], NDArray[np.bool_], NDArray[np.bool_]]:
+        """One set for the states ``searched`` whose work so far is ``work`` (updated in
+        place), with the C code's budget checks: the descent's worst case before it, each
+        candidate's box test and pass before it, each row before it. Returns (evaluated to the
+        end, the operations per (state, item), descended, truncated). ``xi``: the X^I search,
+        which stops at the first polytope that holds."""
+        c, b = self.costs, self.budget
+        m = w.listed.shape[1]
+        cut_set = searched & (work + c.need_set > b)
+        go = searched & ~cut_set
+        work += np.where(go, c.sets + c.nodes * w.nodes, 0)
+        listed = w.listed & go[:, None]
+        box_cost = c.candidates + c.coords * w.coords
+        cost = np.where(listed, box_cost + np.where(w.box_ok, c.box_pass + c.rows * w.rows, 0), 0)
+        before = work[:, None] + np.cumsum(cost, axis=1) - cost
+        no_box = listed & (before + c.need_candidate > b)
+        no_rows = listed & w.box_ok & ~no_box & (before + cost > b)
+        viol = no_box | no_rows
+        idx = np.arange(m)[None, :]
+        cut = viol.any(axis=1)
+        stop = np.where(cut, np.argmax(viol, axis=1), m)
+        if xi:
+            hit = listed & w.ok & (idx < stop[:, None])
+            has = hit.any(axis=1)
+            stop = np.where(has, np.argmax(hit, axis=1) + 1, stop)
+            cut &= ~has
+        done = listed & (idx < stop[:, None])
+        # the candidate the rows' budget stopped: its box, its pass, the rows it could afford
+        part = no_rows & (idx == stop[:, None]) & cut[:, None]
+        afford = (b - (before + box_cost + c.box_pass)) // c.rows
+        ops = {
+            "candidates": (done | part).astype(np.int64),
+            "coords": np.where(done | part, w.coords, 0),
+            "box_pass": ((done & w.box_ok) | part).astype(np.int64),
+            "rows": np.where(done & w.box_ok, w.rows, np.where(part, afford, 0)),
+        }
+        work += np.where(done, cost, 0).sum(axis=1)
+        work += np.where(part, box_cost + c.box_pass + c.rows * afford, 0).sum(axis=1)
+        return done, ops, go, cut | cut_set
+
+    def search(self, X_si: NDArray[Any]) -> LawSearch:
+        """The law at SI states with the work of its search (see the module docstring)."""
         X = np.atleast_2d(np.asarray(X_si, dtype=np.float64))
         n = X.shape[0]
         good, X32, Q = self.t.quant.quantize(X)
         P = np.column_stack([Q, Q[:, I_R] - Q[:, I_TH]])
+        X32g = np.where(good[:, None], X32, np.float32(0)).astype(np.float32)
         level = np.where(good, ETC_OUTSIDE, ETC_BAD_INPUT).astype(np.intp)
         region = np.full(n, -1, dtype=np.intp)
         du_raw: NDArray[Any] = np.zeros(n, dtype=np.int64 if self.fixed else np.float32)
-        X32g = np.where(good[:, None], X32, np.float32(0)).astype(np.float32)
-        todo = np.flatnonzero(good)
-        todo = todo[self._in_xi(Q[todo], P[todo], X32g[todo])]
-        for z in range(0, self.t.levels + 1):
-            if z > 0:
-                todo = np.flatnonzero(good & (level == ETC_OUTSIDE))
-            if todo.size == 0:
+        counts = {op: np.zeros(n, dtype=np.int64) for op in OPS}
+        work = np.zeros(n, dtype=np.int64)
+        cut = np.zeros(n, dtype=bool)
+        in_xi = np.zeros(n, dtype=bool)
+        for s, g in enumerate(self.t.index.sets):
+            searched = good & (level == ETC_OUTSIDE) & ~cut
+            if s == 1:
+                searched &= in_xi  # level 0 only inside X^I
+            if not searched.any():
                 continue
-            r, d = self._best(z + 1, Q[todo], P[todo], X32g[todo], zero_rule=z == 0)
-            hit = r >= 0
-            level[todo[hit]], region[todo[hit]], du_raw[todo[hit]] = z, r[hit], d[hit]
+            w = self._walk(s, Q, P, X32g)
+            ev, ops, go, c = self._budget_walk(w, searched, work, xi=s == 0)
+            counts["sets"] += go
+            counts["nodes"] += np.where(go, w.nodes, 0)
+            for op, v in ops.items():
+                counts[op] += v.sum(axis=1)
+            cut |= c
+            valid = ev & w.ok
+            if s == 0:
+                in_xi = np.asarray(valid.any(axis=1))
+                continue
+            score, mid = self._score(w.lo, w.hi, valid, zr=s == 1)
+            k = np.argmax(score, axis=1)  # the first maximum: ties to the earlier region
+            at = np.arange(n)
+            hit = valid[at, k]
+            level[hit] = s - 1
+            region[hit] = g.items[k[hit]]
+            du_raw[hit] = mid[at, k][hit]
         if self.fixed:
             q = np.float32(np.ldexp(1.0, -self.t.du_exp))
             du = (du_raw.astype(np.float32) * q).astype(np.float32)
         else:
             du = du_raw.astype(np.float32)
-        return LawResult(du.astype(np.float64), level, region)
+        return LawSearch(LawResult(du.astype(np.float64), level, region), counts, work, cut)
+
+    def __call__(self, X_si: NDArray[Any]) -> LawResult:
+        return self.search(X_si).result
+
+
+def _depth(g: TreeSet, P: IntArray) -> IntArray:
+    """Tree nodes the C code visits per state (its descent to the leaf)."""
+    node = np.full(P.shape[0], g.root, dtype=np.int64)
+    depth = np.zeros(P.shape[0], dtype=np.int64)
+    while True:
+        inner = np.flatnonzero(node >= 0)
+        if inner.size == 0:
+            return depth
+        n = node[inner]
+        right = P[inner, g.axis[n]] >= g.thr[n]
+        node[inner] = g.child[n, right.astype(np.int64)]
+        depth[inner] += 1
+
+
+def _f32_key(v: NDArray[np.float32]) -> IntArray:
+    """An int64 key of float32 values with the same order (-0 and +0 equal)."""
+    bits = np.ascontiguousarray(v, dtype=np.float32).view(np.int32).astype(np.int64)
+    return np.where(bits >= 0, bits, -(bits & 0x7FFFFFFF))
+
+
+def _key_f32(k: IntArray) -> NDArray[np.float32]:
+    """The float32 of a ``_f32_key`` key."""
+    bits = np.where(k >= 0, k, (-k) | 0x80000000).astype(np.uint32)
+    return np.ascontiguousarray(bits).view(np.float32)

@@ -53,6 +53,14 @@ def c_floats(xs: Iterable[float], per_line: int = 6, indent: int = 4) -> str:
     return (",\n" + pad).join(lines)
 
 
+def c_uint(x: int) -> str:
+    """A uint32_t constant (suffix u)."""
+    v = int(x)
+    if not 0 <= v < 2**32:
+        raise ValueError(f"c_uint: {x!r} does not fit uint32_t")
+    return f"{v}u"
+
+
 def c_uint32_or_int(x: int) -> str:
     """An int32_t constant, or a uint32_t one (suffix u) for 2^31 <= x < 2^32."""
     v = int(x)
@@ -77,7 +85,12 @@ def environment() -> jinja2.Environment:
         autoescape=False,
     )
     env.filters.update(
-        c_float=c_float, c_int=c_int, c_int64=c_int64, c_floats=c_floats, c_ints=c_ints
+        c_float=c_float,
+        c_int=c_int,
+        c_uint=c_uint,
+        c_int64=c_int64,
+        c_floats=c_floats,
+        c_ints=c_ints,
     )
     env.globals["etcgen_version"] = __version__
     return env

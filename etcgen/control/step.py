@@ -24,11 +24,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from etcgen.codegen.law_c import c_budget
 from etcgen.codegen.law_model import LawModel
 from etcgen.codegen.law_tables import build_tables
 from etcgen.config import ThrottleParams, stored_params
@@ -130,7 +130,10 @@ class ControlStep:
             return 0.0, OUTSIDE, False
         xg = self.xbar.copy()
         xg[4] = self.prefilter.clamp(r_gov)  # to the travel, as r
-        du, status = self.law(xg)
+        if isinstance(self.law, ArtifactLaw):  # the step's work budget: what the first call left
+            du, status = self.law(xg, budget=self.law.remaining())
+        else:
+            du, status = self.law(xg)
         return du, status, status >= 0
 
     def _apply(self, u: float) -> float:
@@ -155,20 +158,39 @@ class StepController:
 
 class ArtifactLaw:
     """The law of an artifact as a ``Law``: the bit-exact model of the generated C law
-    (``numeric`` "fixed" or "float"), or the float reference law with ``numeric=None``.
-    ``region`` is the region of the last call (-1 if none), as ``etc_law_region()``."""
+    (``numeric`` "fixed" or "float") with the work budget ``work_budget`` (the parameter
+    file's ``firmware.law_work_budget``, 0: none), or the float reference law with
+    ``numeric=None`` (no budget). ``region`` and ``work`` are those of the last call (-1 / 0 if
+    none), as ``etc_law_region()`` and ``etc_law_work()``."""
 
-    def __init__(self, art: ControllerArtifact, numeric: str | None = "fixed") -> None:
+    def __init__(
+        self, art: ControllerArtifact, numeric: str | None = "fixed", work_budget: int = 0
+    ) -> None:
+        self.budget = c_budget(work_budget)
+        self._model: LawModel | None = None
+        self._ref: ReferenceLaw | None = None
         if numeric is None:
-            self._law: Callable[[Array], Any] = ReferenceLaw(art)
+            self._ref = ReferenceLaw(art)
         else:
-            self._law = LawModel(build_tables(art, numeric))
+            self._model = LawModel(build_tables(art, numeric), budget=self.budget)
         self.region = -1
+        self.work = 0
 
-    def __call__(self, xbar: Array) -> tuple[float, int]:
-        r = self._law(np.asarray(xbar, dtype=float)[None, :])
+    def __call__(self, xbar: Array, budget: int | None = None) -> tuple[float, int]:
+        X = np.asarray(xbar, dtype=float)[None, :]
+        if self._model is None:
+            assert self._ref is not None
+            r = self._ref(X)
+        else:
+            self._model.budget = self.budget if budget is None else int(budget)
+            found = self._model.search(X)
+            r, self.work = found.result, int(found.work[0])
         self.region = int(r.region[0])
         return float(r.du[0]), int(r.level[0])
+
+    def remaining(self) -> int:
+        """The step's budget less the last call's work (ETC_WORK_BUDGET - etc_law_work())."""
+        return self.budget - self.work
 
 
 def artifact_step(
@@ -180,7 +202,7 @@ def artifact_step(
     box = art.meta["input_box_si"]
     return ControlStep(
         p,
-        ArtifactLaw(art, numeric),
+        ArtifactLaw(art, numeric, p.firmware.law_work_budget),
         np.array(box["lo"]),
         np.array(box["hi"]),
         governor_deg=governor_step_deg(art),

@@ -62,6 +62,17 @@ def _law_rows(v: vec.LawVectors) -> list[str]:
     return rows
 
 
+def _budget_rows(v: vec.BudgetVectors) -> list[str]:
+    rows = []
+    for i in range(v.n):
+        xs = ", ".join(c_value(float(a)) for a in v.X[i])
+        rows.append(
+            f"{{{{{xs}}}, {c_value(float(v.du[i]))}, {int(v.budget[i])}u, {int(v.work[i])}u, "
+            f"{int(v.level[i])}, {int(v.region[i])}, {int(v.truncated[i])}}}"
+        )
+    return rows
+
+
 def _step_rows(seqs: list[vec.StepSequence]) -> tuple[list[str], list[dict[str, Any]]]:
     rows: list[str] = []
     index: list[dict[str, Any]] = []
@@ -88,12 +99,14 @@ def test_sources(
     art: ControllerArtifact, tables: LawTables, p: ThrottleParams
 ) -> tuple[dict[str, str], dict[str, Any]]:
     """({'tests/<file>': text}, the manifest's 'tests' section) for an emitted directory."""
-    law = vec.law_vectors(art, tables)
+    law = vec.law_vectors(art, tables, p.firmware.law_work_budget)
+    budget = vec.budget_vectors(tables, law)
     seqs = vec.step_sequences(art, p, tables.numeric)
     step_rows, index = _step_rows(seqs)
     common = {"param_hash": art.meta["param_hash"]}
     ctx = {
         "law_rows": _law_rows(law),
+        "budget_rows": _budget_rows(budget),
         "step_rows": step_rows,
         "sequences": index,
         "categories": list(CATEGORIES),
@@ -116,6 +129,7 @@ def test_sources(
         files[name] = render(f"kit/{name}.j2", summary="Back-to-back runner main.", **common)
     section = {
         "law_vectors": {c: int((law.category == i).sum()) for i, c in enumerate(CATEGORIES)},
+        "budget_vectors": budget.n,
         "step_sequences": {s.name: s.n for s in seqs},
         "contract_only": [s.name for s in seqs if not s.compare],
         "seed": vec.VECTOR_SEED,

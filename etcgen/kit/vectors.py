@@ -25,17 +25,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from etcgen.codegen.law_c import c_budget
 from etcgen.codegen.law_model import LawModel
 from etcgen.codegen.law_tables import LawTables
 from etcgen.codegen.law_vectors import CATEGORIES, law_states
 from etcgen.config import ThrottleParams
 from etcgen.control.step import ControlStep, StepController, artifact_step
 from etcgen.synthesis.artifact import ControllerArtifact
-from etcgen.synthesis.law import ReferenceLaw
+from etcgen.synthesis.law import BAD_INPUT, ReferenceLaw
 
 Array = NDArray[np.float64]
 #: Seed of the vectors (not the layout-choice seed of law_tables: an independent sample).
@@ -56,6 +58,10 @@ LAW_LEVEL_DIFF_SHARE = 0.005
 STEP_TOL = {"theta_deg": 1e-3, "omega_rad_s": 1e-2, "omega_rel": 1e-3, "u_volt": 1e-3}
 STEP_SETTLE = 10  # samples after an event (different region/status/sigma dynamics) not compared
 STEP_MAX_EVENT_SHARE = 0.02
+#: Budget vectors: the law vectors with the most work, at these shares of their median work
+#: (0: a budget of 1, below the first descent).
+BUDGET_STATES = 100
+BUDGET_SHARES = (0.0, 0.05, 0.3, 0.7, 1.2)
 #: Fault sequences checked for the contract only (u finite, within the limits, a documented
 #: status): their measurements contradict the model (the plate passes its stop; it does not
 #: move under full voltage), so the filter gates them out and predicts open loop, where the
@@ -87,6 +93,23 @@ class LawVectors:
 
 
 @dataclass(frozen=True)
+class BudgetVectors:
+    """etc_law_budgeted calls whose budget stops the search: the model's expectations."""
+
+    X: NDArray[np.float32]  # (n, 5) SI xbar
+    budget: NDArray[np.int64]  # work units allowed
+    level: NDArray[np.int32]
+    region: NDArray[np.int32]
+    du: NDArray[np.float32]
+    work: NDArray[np.int64]  # expected etc_law_work()
+    truncated: NDArray[np.int32]  # expected etc_law_truncated()
+
+    @property
+    def n(self) -> int:
+        return int(self.X.shape[0])
+
+
+@dataclass(frozen=True)
 class StepSequence:
     name: str
     theta0: float  # etc_init's angle
@@ -106,15 +129,16 @@ class StepSequence:
         return int(self.meas.size)
 
 
-def law_vectors(art: ControllerArtifact, tables: LawTables) -> LawVectors:
-    """The etc_law vectors of ``art`` with the expectations of the emitted ``tables``."""
+def law_vectors(art: ControllerArtifact, tables: LawTables, work_budget: int = 0) -> LawVectors:
+    """The etc_law vectors of ``art`` with the expectations of the emitted ``tables`` and
+    work budget (``firmware.law_work_budget``, 0: none)."""
     rng = np.random.default_rng(VECTOR_SEED)
     per_region = int(np.clip(UNIFORM_TOTAL // max(art.n_regions, 1), *PER_REGION))
     states = law_states(art, rng, per_region=per_region, n_other=OTHER_PER_CATEGORY)
     X32 = np.vstack([states[c] for c in CATEGORIES]).astype(np.float32)
     cat = np.concatenate([np.full(states[c].shape[0], i) for i, c in enumerate(CATEGORIES)])
     X = X32.astype(np.float64)
-    got, ref = LawModel(tables)(X), ReferenceLaw(art)(X)
+    got, ref = LawModel(tables, budget=c_budget(work_budget))(X), ReferenceLaw(art)(X)
     return LawVectors(
         X32,
         cat.astype(np.int32),
@@ -122,6 +146,35 @@ def law_vectors(art: ControllerArtifact, tables: LawTables) -> LawVectors:
         got.region.astype(np.int32),
         got.du.astype(np.float32),
         ref.level.astype(np.int32),
+    )
+
+
+def budget_vectors(tables: LawTables, law: LawVectors) -> BudgetVectors:
+    """etc_law_budgeted vectors: the law vectors with a real search, each at the budgets
+    BUDGET_SHARES of the unlimited search's work quantiles, so that some searches stop before,
+    some inside and some after the level they find (every branch of the budget code)."""
+    good = law.level != BAD_INPUT
+    X = law.X[good].astype(np.float64)
+    full = LawModel(tables).search(X).work
+    pick = np.argsort(-full, kind="stable")[:BUDGET_STATES]
+    X, work = X[pick], full[pick]
+    out: list[tuple[NDArray[Any], ...]] = []
+    for share in BUDGET_SHARES:
+        b = max(1, int(share * float(np.median(work))))
+        found = LawModel(tables, budget=b).search(X)
+        r = found.result
+        out.append(
+            (X, np.full(X.shape[0], b), r.level, r.region, r.du, found.work, found.truncated)
+        )
+    cols = [np.concatenate(c) for c in zip(*out, strict=True)]
+    return BudgetVectors(
+        cols[0].astype(np.float32),
+        cols[1].astype(np.int64),
+        cols[2].astype(np.int32),
+        cols[3].astype(np.int32),
+        cols[4].astype(np.float32),
+        cols[5].astype(np.int64),
+        cols[6].astype(np.int32),
     )
 
 

@@ -50,7 +50,7 @@ def _emitted(art: ControllerArtifact, d: Path, numeric: str) -> Emitted:
     t = build_tables(art, numeric)
     so = build_shared([d / "etc_law.c"], [d], f"etc_law_{numeric}")
     ffi, lib = load(d / "etc_controller.h", so)
-    return Emitted(numeric, d, manifest, t, LawModel(t), ffi, lib)
+    return Emitted(numeric, d, manifest, t, LawModel(t, budget=manifest["work_budget"]), ffi, lib)
 
 
 @pytest.fixture(scope="session")
@@ -74,12 +74,20 @@ def states(small_artifact: ControllerArtifact) -> dict[str, np.ndarray]:
 
 
 def assert_refines_reference(
-    art: ControllerArtifact, X: np.ndarray, cat: np.ndarray, c: LawResult, limit: float, label: str
-) -> None:
+    art: ControllerArtifact,
+    X: np.ndarray,
+    cat: np.ndarray,
+    c: LawResult,
+    limit: float,
+    label: str,
+    truncated: np.ndarray | None = None,
+) -> float:
     """The C results ``c`` on float32-valued states X (categories ``cat``) against the float
     reference law: the same bad inputs, the C level never below the reference's, the level
-    differing on at most ``limit`` of the uniform in-set states, every C du feasible (Sec. IV-A
-    constraints, successor in the level z-1 set, X^I for z <= 1)."""
+    differing on at most ``limit`` of the uniform in-set states whose search the work budget
+    did not stop (``truncated``), every C du feasible (Sec. IV-A constraints, successor in the
+    level z-1 set, X^I for z <= 1). Returns the share of uniform in-set states whose level the
+    budget changed (stopped before the search found the reference's level)."""
     from etcgen.codegen.law_vectors import CATEGORIES
     from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, ReferenceLaw
     from etcgen.verification.checks import Verifier
@@ -90,8 +98,9 @@ def assert_refines_reference(
     c_lev = np.where(c.level == OUTSIDE, inf, c.level)
     r_lev = np.where(ref.level == OUTSIDE, inf, ref.level)
     assert not np.any(c_lev < r_lev), "the C level is never below the reference's"
+    cut = np.zeros(X.shape[0], dtype=bool) if truncated is None else truncated
     uni = (cat == CATEGORIES.index("uniform")) & (ref.level >= 0)
-    share = float(np.mean(c.level[uni] != ref.level[uni]))
+    share = float(np.mean(c.level[uni & ~cut] != ref.level[uni & ~cut]))
     assert share <= limit, f"{label}: level differs on {share:.3%} of uniform states"
     v = Verifier(art)
     got = c.level >= 0
@@ -100,3 +109,5 @@ def assert_refines_reference(
     ok = v.constraints_ok(Xi, du)
     in_target = v.successor_in_target(Xi, du, lev)
     assert (ok & in_target).all(), f"{label}: {int((~(ok & in_target)).sum())} infeasible C du"
+    lost = cut & (c.level != ref.level)
+    return float(np.mean(lost[uni])) if uni.any() else 0.0

@@ -13,6 +13,9 @@ from etcgen.synthesis.artifact import ControllerArtifact
 from .conftest import Emitted, _emitted, assert_refines_reference
 
 LEVEL_DIFF_SHARE = 0.001  # on uniform in-set states (issue 4)
+#: Uniform in-set states whose search the default work budget (firmware.law_work_budget) stops
+#: before it finds their level: they go to the governor or the fallback. Measured: 0.13 %.
+BUDGET_LOSS_SHARE = 0.005
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +40,12 @@ def test_default_c_law_equals_model_and_refines_the_reference(
 ) -> None:
     X, cat = default_states
     assert X.shape[0] >= 10000
-    c, m = default_law.c_law(X), default_law.model(X)
+    c, found = default_law.c_law(X), default_law.model.search(X)
+    m = found.result
     same = (c.level == m.level) & (c.region == m.region) & (c.du == m.du)
     assert same.all(), f"C != bit-exact model on {int((~same).sum())} states"
-    assert_refines_reference(default_artifact, X, cat, c, LEVEL_DIFF_SHARE, "default")
+    assert default_law.model.budget == default_law.manifest["work_budget"] < 2**32 - 1
+    lost = assert_refines_reference(
+        default_artifact, X, cat, c, LEVEL_DIFF_SHARE, "default", found.truncated
+    )
+    assert lost <= BUDGET_LOSS_SHARE, f"the work budget costs {lost:.2%} of the levels"

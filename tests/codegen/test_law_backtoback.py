@@ -67,6 +67,46 @@ def test_c_equals_bit_exact_model(law: Emitted, states: dict[str, np.ndarray]) -
     assert same.all(), f"{law.numeric}: C == model per category {counts}"
 
 
+def _c_budgeted(
+    law: Emitted, X: np.ndarray, budget: int
+) -> tuple[LawResult, np.ndarray, np.ndarray]:
+    """etc_law_budgeted through cffi: (result, etc_law_work(), etc_law_truncated())."""
+    x, du = law.ffi.new("float[5]"), law.ffi.new("float *")
+    n = X.shape[0]
+    lev, reg, out = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n)
+    work, cut = np.empty(n, np.int64), np.empty(n, bool)
+    for i in range(n):
+        x[0:5] = [float(v) for v in X[i]]
+        lev[i] = law.lib.etc_law_budgeted(x, du, budget)
+        reg[i], out[i] = law.lib.etc_law_region(), du[0]
+        work[i], cut[i] = law.lib.etc_law_work(), law.lib.etc_law_truncated() != 0
+    return LawResult(out, lev, reg), work, cut
+
+
+@pytest.mark.parametrize("share", [0.5, 0.15])
+def test_work_budget_stops_the_search_as_the_model_does(
+    law: Emitted, states: dict[str, np.ndarray], share: float
+) -> None:
+    """A budget that stops part of the searches: C equals the model in level, region, du, work
+    and truncation; no call spends more than its budget; an unstopped search finds what the
+    unlimited law finds, and a stopped one either the same level (the lower ones were searched
+    to the end) or nothing (ETC_OUTSIDE)."""
+    X, _ = _all(states)
+    X = X[:: max(1, X.shape[0] // 3000)].astype(np.float32).astype(np.float64)
+    full = LawModel(law.tables).search(X)
+    budget = int(share * full.work.max())
+    m = LawModel(law.tables, budget=budget).search(X)
+    c, work, cut = _c_budgeted(law, X, budget)
+    assert _same(c, m.result).all() and np.array_equal(work, m.work)
+    assert np.array_equal(cut, m.truncated)
+    assert work.max() <= budget and cut.any() and (~cut).any()
+    assert np.array_equal(full.work[~cut], work[~cut])
+    assert _same(m.result, full.result)[~cut].all()
+    kept = cut & (m.result.level >= 0)
+    assert np.array_equal(m.result.level[kept], full.result.level[kept])
+    assert np.all(m.result.level[cut & ~kept] == OUTSIDE)
+
+
 def test_cffi_constants(fixed_law: Emitted) -> None:
     lib = fixed_law.lib
     assert (lib.ETC_NXBAR, lib.ETC_OUTSIDE, lib.ETC_BAD_INPUT) == (5, OUTSIDE, BAD_INPUT)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from etcgen.codegen.law_c import c_budget
 from etcgen.codegen.law_model import LawModel
 from etcgen.codegen.law_tables import build_tables
 from etcgen.config import load_params
@@ -37,7 +38,7 @@ def test_governor_distance_is_covered_from_rest_by_the_fixed_point_law(
     computed on, both directions) are in the covered set of the generated law's model."""
     assert e_gov >= 2.0  # the issue: every step <= 2 deg from rest lies within level N
     aug = AugmentedSystem(P)
-    law = LawModel(build_tables(default_artifact))
+    law = LawModel(build_tables(default_artifact), budget=c_budget(P.firmware.law_work_budget))
     t = P.travel
     edges = np.array([P.lh_low_deg, P.lh_high_deg])
     ds = np.append(np.arange(0.1, e_gov, 0.1), e_gov)

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from etcgen.codegen.law_c import c_budget
 from etcgen.codegen.law_cost import DEFAULT_COSTS, count_ops
 from etcgen.codegen.law_tables import build_tables
 from etcgen.codegen.mcu import BUDGET_S, profile
@@ -59,6 +60,9 @@ def test_static_bound_covers_every_measured_call(report: dict[str, Any]) -> None
     assert adv["etc_law"]["all"]["worst"] <= sb["etc_law"]
     assert adv["etc_step"]["worst"] <= sb["etc_step"]
     assert sb["etc_law"] <= sb["box_depth"]["instructions"]
+    wb = sb["work_budget"]  # the budget's bound: the search never exceeds its work units
+    assert wb["budget"] == c_budget(load_params().firmware.law_work_budget)
+    assert sb["etc_law"] <= wb["etc_law"] and wb["largest_cost_ratio"] > 0.5
     w = report["worst_of"]
     assert report["worst_instructions"] == max(w.values()) + RESOLUTION
     assert w["scenario_worst"] > 0 and w["adversarial_worst"] >= adv["etc_step"]["worst"]
@@ -77,7 +81,8 @@ def test_operation_counts_explain_the_measured_instructions(
     elf = Path(report["elf"])
     with PilSession(elf) as s:
         measured = np.array([s.law(x)[2] for x in X])
-    priced = DEFAULT_COSTS.price(count_ops(t, X))
+    budget = c_budget(load_params().firmware.law_work_budget)
+    priced = DEFAULT_COSTS.price(count_ops(t, X, budget))
     assert np.all(priced + RESOLUTION >= measured), "re-measure law_cost.DEFAULT_COSTS"
     assert np.all(priced - measured <= 0.05 * measured + 2500)
 
