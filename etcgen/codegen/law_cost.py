@@ -56,11 +56,13 @@ class LawCosts:
 
 #: Per-operation costs measured with ``benchmarks/bench_pil.py`` (``fit_costs`` on the
 #: adversarial etc_law calls of the PIL firmware: Debian arm-none-eabi-gcc 12.2 -Os, QEMU 7.2
-#: mps2-an386 -icount shift=0, the default controller), the largest of three such fits per
-#: operation (so still an upper model of each); they price the static bound of the manifest.
-#: The worst-case file of `etcgen pil` fits them again on its own firmware.
+#: mps2-an386 -icount shift=0, the default controller, with the work budget's checks); they
+#: price the static bound of the manifest and are the work units of the budget
+#: (``firmware.law_work_budget``) that the emitted C counts. The worst-case file of
+#: `etcgen pil` fits them again on its own firmware and prices the budget at the largest
+#: ratio of a fitted cost to its unit.
 DEFAULT_COSTS = LawCosts(
-    fixed=325, sets=0, nodes=17, candidates=19, coords=10, box_pass=42, rows=78
+    fixed=309, sets=0, nodes=20, candidates=32, coords=10, box_pass=61, rows=79
 )
 
 
