@@ -111,6 +111,7 @@ class LawSearch:
     counts: dict[str, IntArray]  # per ``OPS``
     work: IntArray  # work units spent (the C code's etc_law_work())
     truncated: NDArray[np.bool_]  # the budget stopped the search (etc_law_truncated())
+    set_end: IntArray  # (states, sets): work when the search of each set ended (-1: not searched)
 
 
 class LawModel:
@@ -315,36 +316,42 @@ class LawModel:
         work = np.zeros(n, dtype=np.int64)
         cut = np.zeros(n, dtype=bool)
         in_xi = np.zeros(n, dtype=bool)
+        set_end = np.full((n, len(self.t.index.sets)), -1, dtype=np.int64)
         for s, g in enumerate(self.t.index.sets):
             searched = good & (level == ETC_OUTSIDE) & ~cut
             if s == 1:
                 searched &= in_xi  # level 0 only inside X^I
-            if not searched.any():
+            idx = np.flatnonzero(searched)
+            if idx.size == 0:
                 continue
-            w = self._walk(s, Q, P, X32g)
-            ev, ops, go, c = self._budget_walk(w, searched, work, xi=s == 0)
-            counts["sets"] += go
-            counts["nodes"] += np.where(go, w.nodes, 0)
+            w = self._walk(s, Q[idx], P[idx], X32g[idx])
+            spent = work[idx]
+            ev, ops, go, c = self._budget_walk(w, np.ones(idx.size, bool), spent, xi=s == 0)
+            work[idx] = spent
+            set_end[idx, s] = spent
+            counts["sets"][idx] += go
+            counts["nodes"][idx] += np.where(go, w.nodes, 0)
             for op, v in ops.items():
-                counts[op] += v.sum(axis=1)
-            cut |= c
+                counts[op][idx] += v.sum(axis=1)
+            cut[idx] |= c
             valid = ev & w.ok
             if s == 0:
-                in_xi = np.asarray(valid.any(axis=1))
+                in_xi[idx] = valid.any(axis=1)
                 continue
             score, mid = self._score(w.lo, w.hi, valid, zr=s == 1)
             k = np.argmax(score, axis=1)  # the first maximum: ties to the earlier region
-            at = np.arange(n)
+            at = np.arange(idx.size)
             hit = valid[at, k]
-            level[hit] = s - 1
-            region[hit] = g.items[k[hit]]
-            du_raw[hit] = mid[at, k][hit]
+            level[idx[hit]] = s - 1
+            region[idx[hit]] = g.items[k[hit]]
+            du_raw[idx[hit]] = mid[at, k][hit]
         if self.fixed:
             q = np.float32(np.ldexp(1.0, -self.t.du_exp))
             du = (du_raw.astype(np.float32) * q).astype(np.float32)
         else:
             du = du_raw.astype(np.float32)
-        return LawSearch(LawResult(du.astype(np.float64), level, region), counts, work, cut)
+        result = LawResult(du.astype(np.float64), level, region)
+        return LawSearch(result, counts, work, cut, set_end)
 
     def __call__(self, X_si: NDArray[Any]) -> LawResult:
         return self.search(X_si).result

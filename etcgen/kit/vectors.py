@@ -62,6 +62,8 @@ STEP_MAX_EVENT_SHARE = 0.02
 #: (0: a budget of 1, below the first descent).
 BUDGET_STATES = 100
 BUDGET_SHARES = (0.0, 0.05, 0.3, 0.7, 1.2)
+#: ... and of these many, a budget that refuses the descent of their second set.
+BUDGET_BETWEEN_SETS = 20
 #: Fault sequences checked for the contract only (u finite, within the limits, a documented
 #: status): their measurements contradict the model (the plate passes its stop; it does not
 #: move under full voltage), so the filter gates them out and predicts open loop, where the
@@ -150,22 +152,33 @@ def law_vectors(art: ControllerArtifact, tables: LawTables, work_budget: int = 0
 
 
 def budget_vectors(tables: LawTables, law: LawVectors) -> BudgetVectors:
-    """etc_law_budgeted vectors: the law vectors with a real search, each at the budgets
-    BUDGET_SHARES of the unlimited search's work quantiles, so that some searches stop before,
-    some inside and some after the level they find (every branch of the budget code)."""
+    """etc_law_budgeted vectors: the law vectors with the most work, each at the budgets
+    BUDGET_SHARES of their median work (searches stopped before, inside and after the level
+    they find), and at one unit less than the descent of the set after their first one needs
+    (a search stopped between two sets): every branch of the budget code."""
     good = law.level != BAD_INPUT
     X = law.X[good].astype(np.float64)
-    full = LawModel(tables).search(X).work
-    pick = np.argsort(-full, kind="stable")[:BUDGET_STATES]
-    X, work = X[pick], full[pick]
+    model = LawModel(tables)
+    full = model.search(X)
+    pick = np.argsort(-full.work, kind="stable")[:BUDGET_STATES]
+    X, work = X[pick], full.work[pick]
+    ends = full.set_end[pick]
+    searched = ends >= 0
+    two = np.flatnonzero(searched.sum(axis=1) >= 2)[:BUDGET_BETWEEN_SETS]  # a second set
+    first_end = ends[two, np.argmax(searched[two], axis=1)]
+    median = float(np.median(work))
+    groups = [(X, np.full(X.shape[0], max(1, int(s * median)))) for s in BUDGET_SHARES]
+    groups.append((X[two], first_end + model.costs.need_set - 1))
     out: list[tuple[NDArray[Any], ...]] = []
-    for share in BUDGET_SHARES:
-        b = max(1, int(share * float(np.median(work))))
-        found = LawModel(tables, budget=b).search(X)
-        r = found.result
-        out.append(
-            (X, np.full(X.shape[0], b), r.level, r.region, r.du, found.work, found.truncated)
-        )
+    for Xg, budgets in groups:
+        for b in np.unique(budgets):
+            sel = budgets == b
+            model.budget = int(b)
+            found = model.search(Xg[sel])
+            r, n = found.result, int(sel.sum())
+            out.append(
+                (Xg[sel], np.full(n, b), r.level, r.region, r.du, found.work, found.truncated)
+            )
     cols = [np.concatenate(c) for c in zip(*out, strict=True)]
     return BudgetVectors(
         cols[0].astype(np.float32),
