@@ -657,8 +657,8 @@ def worst_case_report(
     adversarial instructions of etc_law and etc_step, per-operation costs measured on them,
     the static bound of etc_law (box depth, and with early exits certified over sub-cells), an
     exact trace cross-check, image size and stack depth, the time at every MCU profile."""
-    from etcgen.codegen.law_c import c_budget
     from etcgen.codegen.law_cost import count_ops, fit_costs, refined_bound, static_bound
+    from etcgen.codegen.law_model import c_budget
     from etcgen.codegen.law_tables import build_tables
 
     n = sizes or AdversarialSizes()

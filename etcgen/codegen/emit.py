@@ -19,7 +19,8 @@ from typing import Any
 import numpy as np
 
 from etcgen import __version__
-from etcgen.codegen.law_c import CTable, c_budget, law_sources
+from etcgen.codegen.law_c import CTable, law_sources
+from etcgen.codegen.law_model import c_budget
 from etcgen.codegen.law_tables import STRICT_DELTA, LawTables, build_tables
 from etcgen.codegen.render import render, write_files
 from etcgen.codegen.step_c import step_sources

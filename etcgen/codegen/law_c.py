@@ -14,7 +14,7 @@ import numpy as np
 
 from etcgen.codegen.law_cost import work_costs
 from etcgen.codegen.law_index import BOX_OFFSET, BOX_SHIFT, NP
-from etcgen.codegen.law_model import UNLIMITED
+from etcgen.codegen.law_model import c_budget
 from etcgen.codegen.law_tables import (
     ETC_BAD_INPUT,
     ETC_OUTSIDE,
@@ -200,12 +200,6 @@ def index_tables(t: LawTables) -> list[CTable]:
 
 def law_layout(t: LawTables) -> list[CTable]:
     return [*row_tables(t), *polytope_tables(t), *index_tables(t)]
-
-
-def c_budget(work_budget: int) -> int:
-    """The C constant ETC_WORK_BUDGET of a parameter file's ``firmware.law_work_budget``
-    (0: none, UINT32_MAX)."""
-    return UNLIMITED if work_budget <= 0 else int(work_budget)
 
 
 def _work_context(t: LawTables, work_budget: int) -> dict[str, Any]:

@@ -50,6 +50,12 @@ OPS = ("sets", "nodes", "candidates", "coords", "box_pass", "rows")
 UNLIMITED = 2**32 - 1
 
 
+def c_budget(work_budget: int) -> int:
+    """The budget (C constant ETC_WORK_BUDGET) of a parameter file's
+    ``firmware.law_work_budget`` (0: none, UNLIMITED)."""
+    return UNLIMITED if work_budget <= 0 else int(work_budget)
+
+
 @dataclass(frozen=True)
 class WorkCosts:
     """Work units (instructions of the cost model) per operation, as the C law counts them,

@@ -28,8 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.codegen.law_c import c_budget
-from etcgen.codegen.law_model import LawModel
+from etcgen.codegen.law_model import LawModel, c_budget
 from etcgen.codegen.law_tables import build_tables
 from etcgen.config import ThrottleParams, stored_params
 from etcgen.control.fallback import fallback_voltage

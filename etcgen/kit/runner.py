@@ -51,26 +51,36 @@ def c_value(x: float) -> str:
     return c_float(x)
 
 
+def _vector_row(x: Any, du: float, *fields: str) -> str:
+    """One C initialiser {{x}, du, fields...} of a law or budget vector."""
+    xs = ", ".join(c_value(float(a)) for a in x)
+    return f"{{{{{xs}}}, {c_value(float(du))}, {', '.join(fields)}}}"
+
+
 def _law_rows(v: vec.LawVectors) -> list[str]:
-    rows = []
-    for i in range(v.n):
-        xs = ", ".join(c_value(float(a)) for a in v.X[i])
-        rows.append(
-            f"{{{{{xs}}}, {c_value(float(v.du[i]))}, {int(v.level[i])}, {int(v.region[i])}, "
-            f"{int(v.ref_level[i])}, {int(v.category[i])}}}"
+    return [
+        _vector_row(
+            v.X[i],
+            v.du[i],
+            *(str(int(f[i])) for f in (v.level, v.region)),
+            str(int(v.ref_level[i])),
+            str(int(v.category[i])),
         )
-    return rows
+        for i in range(v.n)
+    ]
 
 
 def _budget_rows(v: vec.BudgetVectors) -> list[str]:
-    rows = []
-    for i in range(v.n):
-        xs = ", ".join(c_value(float(a)) for a in v.X[i])
-        rows.append(
-            f"{{{{{xs}}}, {c_value(float(v.du[i]))}, {int(v.budget[i])}u, {int(v.work[i])}u, "
-            f"{int(v.level[i])}, {int(v.region[i])}, {int(v.truncated[i])}}}"
+    return [
+        _vector_row(
+            v.X[i],
+            v.du[i],
+            f"{int(v.budget[i])}u",
+            f"{int(v.work[i])}u",
+            *(str(int(f[i])) for f in (v.level, v.region, v.truncated)),
         )
-    return rows
+        for i in range(v.n)
+    ]
 
 
 def _step_rows(seqs: list[vec.StepSequence]) -> tuple[list[str], list[dict[str, Any]]]:

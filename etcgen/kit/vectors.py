@@ -30,8 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.codegen.law_c import c_budget
-from etcgen.codegen.law_model import LawModel
+from etcgen.codegen.law_model import LawModel, c_budget
 from etcgen.codegen.law_tables import LawTables
 from etcgen.codegen.law_vectors import CATEGORIES, law_states
 from etcgen.config import ThrottleParams

@@ -7,8 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from etcgen.codegen.law_c import c_budget
-from etcgen.codegen.law_model import LawModel
+from etcgen.codegen.law_model import LawModel, c_budget
 from etcgen.codegen.law_tables import build_tables
 from etcgen.config import load_params
 from etcgen.control.governor import governed_reference, governor_step_deg

@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from etcgen.codegen.law_c import c_budget
 from etcgen.codegen.law_cost import DEFAULT_COSTS, count_ops
+from etcgen.codegen.law_model import c_budget
 from etcgen.codegen.law_tables import build_tables
 from etcgen.codegen.mcu import BUDGET_S, profile
 from etcgen.config import load_params
