@@ -9,6 +9,8 @@ from etcgen.codegen.render import render
 from etcgen.config import ThrottleParams
 from etcgen.model.pwa import PWAModel
 
+INT16_MAX = 32767
+
 
 def _distinct_maps(A: np.ndarray, B: np.ndarray, f: np.ndarray) -> tuple[list[int], np.ndarray]:
     """The first dynamics of each distinct float32 affine map (A, B, f), and every dynamics'
@@ -25,30 +27,33 @@ def model_sources(p: ThrottleParams, model: PWAModel | None = None) -> dict[str,
     model = PWAModel(p) if model is None else model
     t = model_tables(model)
     maps, map_of = _distinct_maps(t.A, t.B, t.f)
+    if len(t.tree.b) > INT16_MAX or len(model.dynamics) > INT16_MAX:
+        raise ValueError(
+            f"model: {len(t.tree.b)} locate-tree nodes, {len(model.dynamics)} dynamics "
+            f"(the int16 node codes allow at most {INT16_MAX} of each)"
+        )
     ctx = {
         "param_hash": p.hash(),
-        "summary": f"DT PWA model: {len(model.dynamics)} dynamics, {len(t.h)} cell rows.",
+        "summary": f"DT PWA model: {len(model.dynamics)} dynamics, {len(t.tree.b)} locate-tree "
+        f"nodes (at most {t.tree.depth()} rows a lookup).",
         "ndyn": len(model.dynamics),
-        "nrows": len(t.h),
         "m_f_scale": p.design.m_f_scale,
-        "H": t.H.tolist(),
-        "h": t.h.tolist(),
-        "row0": t.row0,
+        "nodes": list(zip(t.tree.a.tolist(), t.tree.b.tolist(), t.tree.next.tolist(), strict=True)),
+        "roots": t.tree.root,
+        "depth": t.tree.depth(),
         "A": [t.A[k].ravel().tolist() for k in maps],
         "B": t.B[maps].tolist(),
         "F": t.f[maps].tolist(),
         "nmaps": len(maps),
         "map_of": map_of.tolist(),
         "map_ctype": "uint8_t" if len(maps) <= 256 else "uint16_t",
-        "bucket0": t.bucket0,
-        "nbuckets": len(t.bucket0) - 1,
+        "nbuckets": len(t.tree.root),
         "split_H": t.split_H.tolist(),
         "split_h": t.split_h.tolist(),
         "split_row0": t.split_row0,
         "seg_split0": t.seg_split0,
         "nsplits": len(t.split_row0) - 1,
         "nsplit_rows": len(t.split_h),
-        "bucket_cells": t.bucket_cells,
         "box_lo": t.box_lo.tolist(),
         "box_hi": t.box_hi.tolist(),
         "theta_lo": t.theta_lo,
