@@ -65,7 +65,7 @@ class LocateTree:
     def find(self, bucket: int, z: Array) -> int:
         code = self.root[bucket]
         while code >= 0:
-            code = int(self.next[code, 0 if self.a[code] @ z - self.b[code] <= 0.0 else 1])
+            code = int(self.next[code, 0 if self.a[code] @ z <= self.b[code] else 1])
         return -1 - code
 
 
@@ -97,7 +97,7 @@ class ModelTables:
         last = self.seg_split0[seg + 1] - 1
         for v in range(self.seg_split0[seg], last):
             r = slice(self.split_row0[v], self.split_row0[v + 1])
-            if np.all(self.split_H[r] @ z - self.split_h[r] <= 0.0):
+            if np.all(self.split_H[r] @ z <= self.split_h[r]):
                 return v
         return last
 

@@ -97,13 +97,6 @@ def test_stack_and_size(report: dict[str, Any]) -> None:
     assert size["image"]["ram"] < 64 * 1024
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 7 gap: the law's work budget (33 000 units) bounds its searches, so the static "
-    "bound of etc_step is ~53 k instructions (the budget + ~20 k of UKF, fallback and step), "
-    "0.60 ms on the S32K144 (it fits the STM32F407 at 168 MHz); the rows (79 instructions each), "
-    "the candidates and the UKF's cell location must get ~1.5x cheaper for 35 840",
-)
 def test_worst_case_fits_the_budget_on_s32k144(report: dict[str, Any]) -> None:
     """The larger of the measured worst and the static bound, at 112 MHz and CPI 1.25."""
     prof = profile("nxp_s32k144")
