@@ -115,6 +115,7 @@ class Load:
 class Prefilter:
     enabled: bool = _flag()
     alpha: float = _num(0.0, 1.0, "1", hi_open=True)
+    rest_snap: bool = _flag()
 
 
 @dataclass(frozen=True)

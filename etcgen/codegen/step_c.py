@@ -15,6 +15,7 @@ from etcgen.codegen.render import render
 from etcgen.config import ThrottleParams
 from etcgen.control import fallback as fb
 from etcgen.control.governor import governor_step_deg
+from etcgen.control.prefilter import Prefilter
 from etcgen.estimation.ukf import ThrottleUKF
 from etcgen.synthesis.artifact import ControllerArtifact
 
@@ -49,11 +50,14 @@ def step_sources(art: ControllerArtifact, p: ThrottleParams) -> dict[str, str]:
     """{"etc_step.c": text} for the artifact's law and the parameters' estimator."""
     box = art.meta["input_box_si"]
     ukf = ThrottleUKF(p)
+    pf = Prefilter.from_params(p)
     ctx: dict[str, Any] = {
         "param_hash": p.hash(),
         "summary": "Control step: prefilter, UKF, time-optimal law, fallback, saturation.",
         "n": ukf.n,
         "alpha": p.prefilter.alpha if p.prefilter.enabled else 0.0,
+        "snap_deg": pf.snap_deg,
+        "snap_omega": pf.snap_omega,
         "r_min": p.travel.theta_min_deg,
         "r_max": p.travel.theta_max_deg,
         "sensor_min": p.sensor.min_deg,

@@ -3,6 +3,13 @@
 alpha = 0.7165 is the paper's 15 ms time constant at T = 5 ms (exp(-5/15)). The reference is first
 clamped to the travel [theta_min, theta_max] (the law is synthesised for r in that range only).
 With ``prefilter.enabled = false`` the output is the clamped reference itself.
+
+Rest snap (``prefilter.rest_snap``, beyond the paper): once the filter's tail lies within the
+tracking origin T^0 of r (|r - r_f| <= design.tracking_error_deg, eq. 27) and the plate is at rest
+(|omega^| <= design.tracking_omega_rad_s), r_f jumps to r. The law holds a state of X^I still,
+so a plate that stuck with r_f still creeping would follow the last tenth of a degree in
+stick-slip hops, each a new breakaway; the snap makes that one small step, which the law
+covers (a 0.1 deg step from rest).
 """
 
 from __future__ import annotations
@@ -18,12 +25,20 @@ class Prefilter:
     enabled: bool
     r_min_deg: float
     r_max_deg: float
+    snap_deg: float = 0.0  # the rest snap's reference distance (0: no snap)
+    snap_omega: float = 0.0  # ... and its speed (rad/s)
     r_f_deg: float = 0.0
 
     @classmethod
     def from_params(cls, p: ThrottleParams) -> Prefilter:
+        snap = p.prefilter.enabled and p.prefilter.rest_snap
         return cls(
-            p.prefilter.alpha, p.prefilter.enabled, p.travel.theta_min_deg, p.travel.theta_max_deg
+            p.prefilter.alpha,
+            p.prefilter.enabled,
+            p.travel.theta_min_deg,
+            p.travel.theta_max_deg,
+            p.design.tracking_error_deg if snap else 0.0,
+            p.design.tracking_omega_rad_s if snap else 0.0,
         )
 
     def clamp(self, ref_deg: float) -> float:
@@ -36,4 +51,15 @@ class Prefilter:
         """One sample: the filtered reference used by the law in this same sample."""
         r = self.clamp(ref_deg)
         self.r_f_deg = self.alpha * self.r_f_deg + (1.0 - self.alpha) * r if self.enabled else r
+        return self.r_f_deg
+
+    def snap(self, ref_deg: float, omega_rad_s: float) -> float:
+        """The rest snap (module doc) after ``step``, with the estimated speed: r_f."""
+        r = self.clamp(ref_deg)
+        if (
+            self.snap_deg > 0.0
+            and abs(r - self.r_f_deg) <= self.snap_deg
+            and abs(omega_rad_s) <= self.snap_omega
+        ):
+            self.r_f_deg = r
         return self.r_f_deg

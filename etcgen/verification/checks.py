@@ -255,6 +255,8 @@ class Verifier:
         outside = np.zeros(th0.size, dtype=bool)
         for _ in range(PREFILTER_SAMPLES):
             rf = pf.alpha * rf + (1 - pf.alpha) * r if pf.enabled else r
+            at_rest = np.abs(X[:, I_W]) <= pf.snap_omega  # the rest snap (control/prefilter.py)
+            rf = np.where((np.abs(r - rf) <= pf.snap_deg) & at_rest & (pf.snap_deg > 0), r, rf)
             X[:, I_R] = rf
             du, lev = self.apply(X)
             outside |= lev == OUTSIDE

@@ -33,6 +33,24 @@ def test_prefilter_clamps_and_can_be_switched_off() -> None:
     assert off.step(55.0) == 55.0
 
 
+def test_rest_snap_ends_the_tail_inside_the_tracking_origin() -> None:
+    """r_f jumps to r only once the tail is within the origin's error of r at rest."""
+    d, w = P.design.tracking_error_deg, P.design.tracking_omega_rad_s
+    f = Prefilter.from_params(P)
+    f.reset(30.0)
+    tail = []
+    while 32.0 - f.step(32.0) > d:  # the filter alone, until its tail enters the origin
+        tail.append(f.snap(32.0, 0.0))  # at rest, but still farther than d: no snap
+    assert tail and all(32.0 - x > d for x in tail)
+    assert f.snap(32.0, 1.5 * w) < 32.0  # moving: no snap
+    assert f.snap(32.0, -0.5 * w) == 32.0  # at rest within d: r_f = r
+    off = Prefilter.from_params(P.replace("prefilter", rest_snap=False))
+    off.reset(32.0 - 0.5 * d)
+    off.step(32.0)
+    held = off.step(32.0)
+    assert off.snap(32.0, 0.0) == held < 32.0
+
+
 @pytest.mark.parametrize(
     ("theta0", "r"), [(15.0, 90.0), (90.0, 15.0), (30.0, 32.0), (19.0, 21.0), (102.0, 13.5)]
 )

@@ -47,11 +47,12 @@ def _check_settling(res: RunResult) -> None:
 
 
 #: The known gaps of the default law (issue 3): a step can stop up to 0.155 deg short (the
-#: tracking origin admits |r - theta| < 0.1 deg, plus the quantisation of the estimate) and
-#: creep into the 0.1 deg settling band only later (the X^I dead band follows the prefilter's
-#: tail in hops). A late correction also rings u in the steady-state window of that step
-#: (stairs2_above_lh at 0.3 s: 105 mV peak-to-peak).
-KNOWN_GAP = "default law: late settling of steps that stop short"
+#: tracking origin admits |r - theta| < 0.1 deg, plus the quantisation of the estimate), and
+#: with the voltage held the presliding friction lets the plate creep before a late correction
+#: brings it into the 0.1 deg settling band (random reference 3 at 0.15 s: 95 ms). The
+#: prefilter's rest snap removed the hops that followed the filter's tail (stairs2_above_lh:
+#: 100 -> 50 ms, 105 -> 0 mV).
+KNOWN_GAP = "default law: late settling of steps that stop short and creep"
 
 
 def test_paper_scenarios_limits_and_accuracy(
@@ -74,7 +75,6 @@ def test_15_degree_steps_are_governed_not_the_fallback(nominal: list[RunResult])
     _check_limits(res)
 
 
-@pytest.mark.xfail(strict=True, reason=KNOWN_GAP)
 def test_paper_scenarios_settling(nominal: list[RunResult]) -> None:
     for res in nominal:
         _check_settling(res)
@@ -117,7 +117,7 @@ def test_robustness_three_plants_limits(robust: dict) -> None:
     assert len(robust["rows"]) == 3 * 3 * 2  # draws x scenarios x controllers
 
 
-@pytest.mark.xfail(strict=True, reason=KNOWN_GAP + "; overshoot up to 0.32 deg on drawn plants")
+@pytest.mark.xfail(strict=True, reason=KNOWN_GAP + "; overshoot up to 0.40 deg on drawn plants")
 def test_robustness_three_plants_settling(robust: dict) -> None:
     w = robust["worst"]["tom"]
     assert w["worst_settling_ms"] <= 100.0 and w["worst_overshoot_deg"] <= 0.2, w
