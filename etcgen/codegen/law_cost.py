@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from etcgen.codegen.law_index import NP, LawIndex, TreeSet, box_code, leaf_cells
-from etcgen.codegen.law_model import OPS, WorkCosts
+from etcgen.codegen.law_model import OPS, LawModel, WorkCosts
 from etcgen.codegen.law_tables import KIND_LOWER, KIND_STATE, KIND_UPPER, LawTables
 from etcgen.synthesis.augmented import I_R, I_TH
 
@@ -85,8 +85,6 @@ def fit_costs(counts: dict[str, IntArray], measured: IntArray) -> LawCosts:
 def count_ops(t: LawTables, X_si: NDArray[Any], budget: int | None = None) -> dict[str, IntArray]:
     """Operation counts (``OPS``) of the C law per state, as the C code runs (with the work
     budget ``budget``, None: unlimited): the search walk of ``LawModel.search``."""
-    from etcgen.codegen.law_model import LawModel
-
     return LawModel(t, budget=budget).search(X_si).counts
 
 

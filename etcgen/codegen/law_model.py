@@ -267,17 +267,17 @@ class LawModel:
 
     # ---- the search -------------------------------------------------------------------------
     def _budget_walk(
-        self, w: _SetWalk, searched: NDArray[np.bool_], work: IntArray, xi: bool
+        self, w: _SetWalk, work: IntArray, xi: bool
     ) -> tuple[NDArray[np.bool_], dict[str, IntArray], NDArray[np.bool_], NDArray[np.bool_]]:
-        """One set for the states ``searched`` whose work so far is ``work`` (updated in
+        """One set for the states of the walk ``w`` whose work so far is ``work`` (updated in
         place), with the C code's budget checks: the descent's worst case before it, each
         candidate's box test and pass before it, each row before it. Returns (evaluated to the
         end, the operations per (state, item), descended, truncated). ``xi``: the X^I search,
         which stops at the first polytope that holds."""
         c, b = self.costs, self.budget
         m = w.listed.shape[1]
-        cut_set = searched & (work + c.need_set > b)
-        go = searched & ~cut_set
+        cut_set = work + c.need_set > b
+        go = ~cut_set
         work += np.where(go, c.sets + c.nodes * w.nodes, 0)
         listed = w.listed & go[:, None]
         box_cost = c.candidates + c.coords * w.coords
@@ -332,7 +332,7 @@ class LawModel:
                 continue
             w = self._walk(s, Q[idx], P[idx], X32g[idx])
             spent = work[idx]
-            ev, ops, go, c = self._budget_walk(w, np.ones(idx.size, bool), spent, xi=s == 0)
+            ev, ops, go, c = self._budget_walk(w, spent, xi=s == 0)
             work[idx] = spent
             set_end[idx, s] = spent
             counts["sets"][idx] += go

@@ -60,11 +60,7 @@ def _vector_row(x: Any, du: float, *fields: str) -> str:
 def _law_rows(v: vec.LawVectors) -> list[str]:
     return [
         _vector_row(
-            v.X[i],
-            v.du[i],
-            *(str(int(f[i])) for f in (v.level, v.region)),
-            str(int(v.ref_level[i])),
-            str(int(v.category[i])),
+            v.X[i], v.du[i], *(str(int(f[i])) for f in (v.level, v.region, v.ref_level, v.category))
         )
         for i in range(v.n)
     ]
