@@ -35,6 +35,7 @@ from etcgen.verification.milp import (
     INFEASIBLE,
     UNKNOWN,
     Target,
+    plan_reaches,
     reachable_within,
 )
 
@@ -290,17 +291,30 @@ class Verifier:
         """MILP (independent of the synthesis) against the table level z, for states stratified
         over levels 1..N, >= INTERIOR_DEPTH inside their region: X^I must be reachable in z
         steps (else the table promises a time the model cannot achieve: ``table_lower``) and
-        not in z - 1 (else ``table_higher``: a lower-level region was dropped)."""
+        not in z - 1 (else ``table_higher``: a lower-level region was dropped).
+
+        Reachability in z steps is first tried on the law's own closed-loop plan, replayed
+        on the DT model by ``plan_reaches`` (a feasible plan is a certificate, whoever found
+        it); the MILP decides it only where that replay fails. Unreachability in z - 1 steps
+        is always the MILP's proof (``certified_by_plan`` counts the former)."""
         rng = np.random.default_rng(seed)
         N = self.art.n_levels if max_level is None else min(max_level, self.art.n_levels)
         per = max(1, n // max(1, N))
         target = Target(tuple((P.A, P.b) for P in self.xi))
         counts = {"equal": 0, "table_higher": 0, "table_lower": 0, "unknown": 0}
         mismatches = []
+        by_plan = 0
+        pm, model = self.aug.params, self.aug.model
         for z in range(1, N + 1):
             for xs in self._interior_states(z, per, rng):
-                pm, model = self.aug.params, self.aug.model
-                now, _ = reachable_within(pm, model, xs[:4], float(xs[4]), target, z, time_limit_s)
+                plan = self._law_plan(xs, z)
+                if plan.size == z and plan_reaches(pm, model, xs[:4], float(xs[4]), target, plan):
+                    now = FEASIBLE
+                    by_plan += 1
+                else:
+                    now, _ = reachable_within(
+                        pm, model, xs[:4], float(xs[4]), target, z, time_limit_s
+                    )
                 if now == INFEASIBLE:
                     kind = "table_lower"
                 elif z > 1:
@@ -320,9 +334,23 @@ class Verifier:
             "states": sum(counts.values()),
             **counts,
             "equal_share": counts["equal"] / max(1, decided),
+            "certified_by_plan": by_plan,
             "mismatches": mismatches,
             "passed": counts["table_lower"] == 0 and counts["equal"] >= 0.98 * decided,
         }
+
+    def _law_plan(self, xbar_si: Array, steps: int) -> Array:
+        """The du sequence of the reference law's closed loop on the DT model from xbar_si,
+        for ``steps`` steps (shorter where the law gives up; the MILP then decides)."""
+        X = self.aug.to_internal(np.asarray(xbar_si, dtype=float)[None, :])
+        plan = []
+        for _ in range(steps):
+            du, lev = self.apply(X)
+            if lev[0] < 0:
+                break
+            plan.append(float(du[0]))
+            X = self.aug.step(X, du)
+        return np.array(plan)
 
     def _interior_states(self, z: int, n: int, rng: np.random.Generator) -> list[Array]:
         """Up to n states (SI) whose law level is z, sampled in level-z regions and at least

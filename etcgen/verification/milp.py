@@ -100,6 +100,33 @@ def _meets(model: PWAModel, i: int, lo: Array, hi: Array, u_lo: float, u_hi: flo
 
 
 FEASIBLE, INFEASIBLE, UNKNOWN = "feasible", "infeasible", "unknown"
+#: Slack of the plan replay's checks (V, A, rad/s; target rows in internal units).
+PLAN_SLACK = 1e-9
+
+
+def plan_reaches(
+    p: ThrottleParams, model: PWAModel, x0_si: Array, r_deg: float, target: Target, du: Array
+) -> bool:
+    """Whether the input changes ``du``, replayed on the DT PWA model from xbar0 = [x0, r],
+    keep every constraint of Sec. IV-A and end in the target. A plan that does is a
+    certificate of reachability in len(du) steps, whoever proposed it (the MILP's own
+    solution, or a controller's closed loop)."""
+    lim, m, s = p.limits, p.motor, PLAN_SLACK
+    x = np.asarray(x0_si, dtype=float).copy()
+    for d in du:
+        u = x[3] + float(d)
+        i_a = (m.K_ch * u - m.K_v_V_s_per_rad * x[0]) / m.R_a_ohm  # eq. (8)
+        if abs(d) > lim.du_max_V + s or abs(u) > lim.u_max_V + s:
+            return False
+        if abs(i_a) > p.design.i_a_max_A + s:
+            return False
+        x = model.step(x, u)
+        if abs(x[0]) > p.design.omega_max_rad_s + s:
+            return False
+        if not p.travel.theta_min_deg - s <= x[1] <= p.travel.theta_max_deg + s:
+            return False
+    xbar = np.append(model.to_internal(x), r_deg)
+    return any(bool(np.all(A @ xbar <= b + s)) for A, b in target.pieces)
 
 
 def reachable_within(

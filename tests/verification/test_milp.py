@@ -13,6 +13,7 @@ from etcgen.verification.milp import (
     INFEASIBLE,
     Target,
     min_steps,
+    plan_reaches,
     reachable_within,
     stdout_to_stderr,
 )
@@ -54,6 +55,7 @@ def test_min_time_plan_is_real_and_minimal(theta0: float, step: float) -> None:
         x = MODEL.step(x, u)
         assert abs(x[0]) <= P.design.omega_max_rad_s + 1e-6
     assert in_t0(x, theta0 + step)
+    assert plan_reaches(P, MODEL, x0, theta0 + step, T0, res.inputs_du)
     # one step fewer is infeasible
     if res.steps > 1:
         status, _ = reachable_within(P, MODEL, x0, theta0 + step, T0, res.steps - 1)
@@ -80,3 +82,23 @@ def test_solver_output_on_stdout_goes_to_stderr(capfd: pytest.CaptureFixture[str
     out, err = capfd.readouterr()
     assert "solver noise" in err and "solver noise" not in out
     assert out == "after\n"
+
+
+def test_plan_replay_rejects_plans_that_miss_or_break_a_limit() -> None:
+    """The certificate ``plan_reaches``: the MILP's plan for a 1 deg step passes; holding the
+    voltage (du = 0) does not reach the target; a du beyond du_max or a plan that drives
+    the current past its limit is rejected even if it would end in the target."""
+    theta0 = 40.0
+    u0 = hold_voltage(P, theta0)
+    x0 = np.array([0.0, theta0, 0.0, u0])
+    res = min_steps(P, MODEL, x0, theta0 + 1.0, T0, max_steps=6)
+    assert res.steps is not None and plan_reaches(P, MODEL, x0, theta0 + 1.0, T0, res.inputs_du)
+    assert not plan_reaches(P, MODEL, x0, theta0 + 1.0, T0, np.zeros(res.steps))
+    too_big = np.array([P.limits.du_max_V + 0.01])
+    assert not plan_reaches(P, MODEL, x0, theta0, T0, too_big)
+    # a full-voltage kick at rest asks for K_ch u_max / R_a, well above the design current
+    kick = np.array([P.limits.u_max_V - u0, -(P.limits.u_max_V - u0)])
+    assert P.motor.K_ch * P.limits.u_max_V / P.motor.R_a_ohm > P.design.i_a_max_A
+    assert not plan_reaches(P, MODEL, x0, theta0, T0, kick)
+    # at rest in the target already: the empty plan is a certificate of 0 steps
+    assert plan_reaches(P, MODEL, x0, theta0, T0, np.array([]))
