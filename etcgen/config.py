@@ -116,6 +116,7 @@ class Prefilter:
     enabled: bool = _flag()
     alpha: float = _num(0.0, 1.0, "1", hi_open=True)
     rest_snap: bool = _flag()
+    stop_inset_deg: float = _num(0.0, 1.0, "deg")
 
 
 @dataclass(frozen=True)

@@ -58,8 +58,8 @@ def step_sources(art: ControllerArtifact, p: ThrottleParams) -> dict[str, str]:
         "alpha": p.prefilter.alpha if p.prefilter.enabled else 0.0,
         "snap_deg": pf.snap_deg,
         "snap_omega": pf.snap_omega,
-        "r_min": p.travel.theta_min_deg,
-        "r_max": p.travel.theta_max_deg,
+        "r_min": pf.r_min_deg,  # the travel less prefilter.stop_inset_deg
+        "r_max": pf.r_max_deg,
         "sensor_min": p.sensor.min_deg,
         "sensor_max": p.sensor.max_deg,
         "box_lo": [float(v) for v in box["lo"][:3]],

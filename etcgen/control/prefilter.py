@@ -1,8 +1,11 @@
 """Reference prefilter of paper Sec. V: r_f(k) = alpha r_f(k-1) + (1 - alpha) r(k).
 
 alpha = 0.7165 is the paper's 15 ms time constant at T = 5 ms (exp(-5/15)). The reference is first
-clamped to the travel [theta_min, theta_max] (the law is synthesised for r in that range only).
-With ``prefilter.enabled = false`` the output is the clamped reference itself.
+clamped to the travel [theta_min, theta_max] (the law is synthesised for r in that range only),
+less ``prefilter.stop_inset_deg`` at each end: every target set of the synthesis is shrunk by
+the design's target margin, which leaves a thin layer next to each stop (about 0.02 deg on the
+default law) from which a rest step toward that stop is not covered. With
+``prefilter.enabled = false`` the output is the clamped reference itself.
 
 Rest snap (``prefilter.rest_snap``, beyond the paper): once the filter's tail lies within the
 tracking origin T^0 of r (|r - r_f| <= design.tracking_error_deg, eq. 27) and the plate is at rest
@@ -35,8 +38,8 @@ class Prefilter:
         return cls(
             p.prefilter.alpha,
             p.prefilter.enabled,
-            p.travel.theta_min_deg,
-            p.travel.theta_max_deg,
+            p.travel.theta_min_deg + p.prefilter.stop_inset_deg,
+            p.travel.theta_max_deg - p.prefilter.stop_inset_deg,
             p.design.tracking_error_deg if snap else 0.0,
             p.design.tracking_omega_rad_s if snap else 0.0,
         )

@@ -80,9 +80,9 @@ class ControlStep:
 
     def init(self, theta_meas_deg: float) -> None:
         """r_f = theta_meas, u_prev = 0, the filter at rest with P0 (an invalid theta_meas:
-        the lower stop of the travel)."""
+        the lowest reference, the lower stop plus ``prefilter.stop_inset_deg``)."""
         if not self._valid(theta_meas_deg):
-            theta_meas_deg = self.p.travel.theta_min_deg
+            theta_meas_deg = self.prefilter.r_min_deg
         self.ukf.init(theta_meas_deg, 0.0)
         self.prefilter.reset(theta_meas_deg)
         self.u_law = self.u_total = 0.0

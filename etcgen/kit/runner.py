@@ -20,6 +20,7 @@ from etcgen.codegen.law_tables import LawTables
 from etcgen.codegen.law_vectors import CATEGORIES
 from etcgen.codegen.render import c_float, render
 from etcgen.config import ThrottleParams
+from etcgen.control.prefilter import Prefilter
 from etcgen.kit import vectors as vec
 from etcgen.synthesis.artifact import ControllerArtifact
 
@@ -123,7 +124,7 @@ def test_sources(
         "max_event_share": vec.STEP_MAX_EVENT_SHARE,
         "u_max": p.limits.u_max_V,
         "du_max": p.limits.du_max_V,
-        "theta_min": p.travel.theta_min_deg,
+        "theta_min": Prefilter.from_params(p).r_min_deg,  # where an invalid init starts
         "levels": art.n_levels,
         "reacquire": p.ukf.gate_reacquire,
         **common,

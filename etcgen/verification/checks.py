@@ -200,8 +200,11 @@ class Verifier:
         return {"per_level": rows, "passed": fails == 0}
 
     def rest_coverage(self, n_r: int = 25, max_step: float = REST_STEP_DEG) -> dict[str, Any]:
+        """Rest steps toward r on an r grid over the references the step passes to the law
+        (the travel less ``prefilter.stop_inset_deg``); the starts span the whole travel."""
         t = self.aug.params.travel
-        rs = np.linspace(t.theta_min_deg, t.theta_max_deg, n_r)
+        pf = Prefilter.from_params(self.aug.params)
+        rs = np.linspace(pf.r_min_deg, pf.r_max_deg, n_r)
         ds = np.arange(REST_GRID_DEG, max_step + 1e-9, REST_GRID_DEG)
         gaps = []
         largest = []
@@ -218,7 +221,13 @@ class Verifier:
                     gaps.append({"r_deg": float(r), "direction": name, "step_deg": float(miss[0])})
                 row[name] = float(self._largest(r, side))
             largest.append(row)
-        return {"r_grid": n_r, "uncovered": gaps, "largest_step": largest, "passed": not gaps}
+        return {
+            "r_grid": n_r,
+            "r_range_deg": [pf.r_min_deg, pf.r_max_deg],
+            "uncovered": gaps,
+            "largest_step": largest,
+            "passed": not gaps,
+        }
 
     def _largest(self, r: float, side: float, limit: float = 30.0) -> float:
         """Largest d on the 0.05 deg grid with every rest step d' <= d covered (towards r)."""
@@ -250,9 +259,10 @@ class Verifier:
                     if t.theta_min_deg <= th + s * d <= t.theta_max_deg:
                         starts.append(th)
                         refs.append(th + s * d)
-        th0, r = np.array(starts), np.array(refs)
+        th0 = np.array(starts)
+        r = np.array([pf.clamp(x) for x in refs])  # as the step clamps them
         X = self.resting(th0, th0)  # at rest at the old reference
-        rf = th0.copy()
+        rf = np.array([pf.clamp(x) for x in th0])  # Prefilter.reset
         outside = np.zeros(th0.size, dtype=bool)
         for _ in range(PREFILTER_SAMPLES):
             rf = pf.alpha * rf + (1 - pf.alpha) * r if pf.enabled else r

@@ -25,12 +25,17 @@ def test_prefilter_is_the_papers_15ms_lag() -> None:
 
 
 def test_prefilter_clamps_and_can_be_switched_off() -> None:
+    """References are clamped to the travel less the stop inset at each end."""
+    inset = P.prefilter.stop_inset_deg
+    assert 0.0 < inset < P.sensor.quantum_deg / 2  # finer than the sensor resolves
     f = Prefilter.from_params(P)
     f.reset(500.0)
-    assert f.r_f_deg == P.travel.theta_max_deg
+    assert f.r_f_deg == pytest.approx(P.travel.theta_max_deg - inset)
     off = Prefilter.from_params(P.replace("prefilter", enabled=False))
-    assert off.step(-90.0) == P.travel.theta_min_deg
+    assert off.step(-90.0) == pytest.approx(P.travel.theta_min_deg + inset)
     assert off.step(55.0) == 55.0
+    bare = Prefilter.from_params(P.replace("prefilter", enabled=False, stop_inset_deg=0.0))
+    assert bare.step(-90.0) == P.travel.theta_min_deg
 
 
 def test_rest_snap_ends_the_tail_inside_the_tracking_origin() -> None:

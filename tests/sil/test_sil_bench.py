@@ -13,7 +13,7 @@ from etcgen.config import ThrottleParams, load_params
 from etcgen.synthesis.artifact import ControllerArtifact
 from sil.bench import RunResult, make_controllers, run_bench, run_one, run_robust
 from sil.random_refs import random_reference
-from sil.scenarios import SCENARIOS
+from sil.scenarios import SCENARIOS, Scenario
 
 SMALL_STEP_DEG = 2.0 + 1e-9
 I_MAX_A, W_MAX = 2.0, 150.0  # the true plant's limits (paper Sec. II)
@@ -78,6 +78,24 @@ def test_15_degree_steps_are_governed_not_the_fallback(nominal: list[RunResult])
 def test_paper_scenarios_settling(nominal: list[RunResult]) -> None:
     for res in nominal:
         _check_settling(res)
+
+
+def test_references_at_the_travel_ends_are_held_by_the_law(
+    default_artifact: ControllerArtifact, params: ThrottleParams
+) -> None:
+    """A reference at a stop itself (a closed throttle) is clamped by the stop inset into the
+    covered range: the law, not the fallback, brings the plate there and holds it quietly, and
+    the plate rests within the accuracy bound of the commanded stop."""
+    t = params.travel
+    tom = make_controllers(["tom"], default_artifact, params)["tom"]
+    low = (("hold", t.theta_min_deg, 0.3), ("hold", t.theta_min_deg + 1.2, 0.3))
+    high = (("hold", t.theta_max_deg, 0.3), ("hold", t.theta_max_deg - 1.5, 0.3))
+    for start, segs in ((15.0, low), (100.0, high)):
+        res = run_one("tom", tom, Scenario("travel_end", "", start, segs), params)
+        assert res.levels.get(-1, 0) == 0, (start, res.levels)
+        for s in res.steps:
+            assert s.ss_error_deg <= 0.155 and s.u_p2p_ss_V <= 0.010, s
+        _check_limits(res)
 
 
 @pytest.fixture(scope="module")

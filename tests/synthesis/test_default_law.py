@@ -10,10 +10,9 @@ from etcgen.config import load_params, stored_params
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.verification.checks import Verifier
 
-#: Resting steps are checked on this r grid; steps that end within STOP_ZONE_DEG of a stop are
-#: reported by `etcgen verify` but not required here (see the issue note: the plate must land
-#: on the inelastic stop inside the tracking origin).
+#: Resting steps are checked on this r grid (over the references the step passes to the law).
 R_GRID = 25
+#: A plate resting this close to a stop is pinned there: its du interval is one-sided.
 STOP_ZONE_DEG = 0.2
 
 
@@ -51,14 +50,14 @@ def test_resting_equilibria_across_the_range_are_in_xi(v: Verifier) -> None:
 
 
 def test_steps_up_to_2_deg_from_rest_are_covered(v: Verifier) -> None:
-    t = v.aug.params.travel
+    """On an r grid over the references the step passes on (the travel less the stop inset,
+    whose end points are on the grid), every rest step <= 2 deg toward r is covered."""
+    p = v.aug.params
     res = v.rest_coverage(R_GRID)
-    inner = [
-        g
-        for g in res["uncovered"]
-        if t.theta_min_deg + STOP_ZONE_DEG <= g["r_deg"] <= t.theta_max_deg - STOP_ZONE_DEG
-    ]
-    assert not inner, inner
+    inset = p.prefilter.stop_inset_deg
+    lo, hi = p.travel.theta_min_deg + inset, p.travel.theta_max_deg - inset
+    assert res["r_range_deg"] == pytest.approx([lo, hi])
+    assert not res["uncovered"], res["uncovered"]
     mid = [row for row in res["largest_step"] if 25.0 <= row["r_deg"] <= 95.0]
     assert min(min(row["up"], row["down"]) for row in mid) >= 2.0
 
