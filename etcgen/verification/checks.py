@@ -11,7 +11,8 @@ only the artifact) on the DT model of the artifact's own parameters and counts f
   level N; the largest covered step from rest per r.
 - ``resting_in_xi``: resting equilibria theta = r on an r grid lie in X^I.
 - ``prefilter``: DT closed loop with the paper's prefilter for steps up to 15 deg from rest
-  never leaves the covered set and settles in X^I.
+  never leaves the covered set and settles in X^I (``with_governor``: the same loop with the
+  step's reference governor, reported beside it).
 - ``optimality``: the MILP minimum steps (etcgen.verification.milp) against the table level.
 """
 
@@ -24,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from etcgen.config import stored_params
-from etcgen.control.governor import largest_rest_step_deg, off_lh_edges
+from etcgen.control.governor import governor_step_deg, largest_rest_step_deg, off_lh_edges
 from etcgen.control.prefilter import Prefilter
 from etcgen.geometry import Polytope
 from etcgen.synthesis.artifact import ControllerArtifact
@@ -261,19 +262,9 @@ class Verifier:
                         refs.append(th + s * d)
         th0 = np.array(starts)
         r = np.array([pf.clamp(x) for x in refs])  # as the step clamps them
-        X = self.resting(th0, th0)  # at rest at the old reference
-        rf = np.array([pf.clamp(x) for x in th0])  # Prefilter.reset
-        outside = np.zeros(th0.size, dtype=bool)
-        for _ in range(PREFILTER_SAMPLES):
-            rf = pf.alpha * rf + (1 - pf.alpha) * r if pf.enabled else r
-            at_rest = np.abs(X[:, I_W]) <= pf.snap_omega  # the rest snap (control/prefilter.py)
-            rf = np.where((np.abs(r - rf) <= pf.snap_deg) & at_rest & (pf.snap_deg > 0), r, rf)
-            X[:, I_R] = rf
-            du, lev = self.apply(X)
-            outside |= lev == OUTSIDE
-            X = self.aug.step(X, np.where(lev >= 0, du, 0.0))
-        X[:, I_R] = r
-        settled = self.in_xi(X)
+        outside, settled, _ = self._prefilter_loop(pf, th0, r, 0.0)
+        e_gov = governor_step_deg(self.art)
+        uncovered, settled_gov, governed = self._prefilter_loop(pf, th0, r, e_gov)
         return {
             "steps": int(th0.size),
             "left_covered_set": int(outside.sum()),
@@ -282,8 +273,51 @@ class Verifier:
                 {"from_deg": float(a), "to_deg": float(b)}
                 for a, b in zip(th0[outside][:10], r[outside][:10], strict=True)
             ],
+            "with_governor": {
+                "e_gov_deg": e_gov,
+                "governed_samples": governed,
+                "left_covered_set": int(uncovered.sum()),
+                "not_in_xi_after_400_ms": int((~settled_gov).sum()),
+                "worst": [
+                    {"from_deg": float(a), "to_deg": float(b)}
+                    for a, b in zip(th0[uncovered][:10], r[uncovered][:10], strict=True)
+                ],
+            },
             "passed": bool(not outside.any() and settled.all()),
         }
+
+    def _prefilter_loop(
+        self, pf: Prefilter, th0: Array, r: Array, e_gov: float
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], int]:
+        """DT closed loop from rest at th0 towards r through the prefilter (and its rest snap):
+        which runs left the covered set, which are in X^I after PREFILTER_SAMPLES, and how many
+        samples the governor answered. With e_gov > 0 a state outside is asked once more at
+        the governed reference (etcgen.control.governor, as the step does); du = 0 where
+        neither answers (the fallback's place)."""
+        X = self.resting(th0, th0)  # at rest at the old reference
+        rf = np.array([pf.clamp(x) for x in th0])  # Prefilter.reset
+        outside = np.zeros(th0.size, dtype=bool)
+        governed = 0
+        for _ in range(PREFILTER_SAMPLES):
+            rf = pf.alpha * rf + (1 - pf.alpha) * r if pf.enabled else r
+            at_rest = np.abs(X[:, I_W]) <= pf.snap_omega  # the rest snap (control/prefilter.py)
+            rf = np.where((np.abs(r - rf) <= pf.snap_deg) & at_rest & (pf.snap_deg > 0), r, rf)
+            X[:, I_R] = rf
+            du, lev = self.apply(X)
+            th = X[:, I_TH]  # theta is not scaled internally
+            ask = (lev == OUTSIDE) & (e_gov > 0) & (np.abs(rf - th) > e_gov)
+            if ask.any():
+                G = X[ask].copy()
+                G[:, I_R] = np.clip(
+                    th[ask] + np.sign(rf[ask] - th[ask]) * e_gov, pf.r_min_deg, pf.r_max_deg
+                )
+                du_g, lev_g = self.apply(G)
+                du[ask], lev[ask] = du_g, lev_g
+                governed += int((lev_g >= 0).sum())
+            outside |= lev == OUTSIDE
+            X = self.aug.step(X, np.where(lev >= 0, du, 0.0))
+        X[:, I_R] = r
+        return outside, self.in_xi(X), governed
 
     def dynamics_used(self) -> dict[str, Any]:
         used = set(int(i) for i in self.art.arrays["region_dynamics"])

@@ -77,3 +77,16 @@ def test_table_levels_against_the_milp(v: Verifier) -> None:
     res = v.optimality(n=4, seed=7, time_limit_s=20.0, max_level=2)
     assert res["states"] >= 3
     assert res["table_lower"] == 0, res["mismatches"]
+
+
+def test_prefilter_steps_settle_with_the_governor(v: Verifier) -> None:
+    """DT closed loop from rest through the paper's prefilter, steps of 0.2-15 deg over the
+    travel: with the reference governor in the loop (as etc_step runs it) every run is in X^I
+    after 400 ms, and the governor answers where the law alone leaves the covered set."""
+    res = v.prefilter()
+    g = res["with_governor"]
+    assert res["steps"] >= 100
+    assert g["not_in_xi_after_400_ms"] == 0, g
+    assert g["left_covered_set"] <= res["left_covered_set"]
+    assert g["left_covered_set"] < res["left_covered_set"] or res["left_covered_set"] == 0
+    assert (g["governed_samples"] > 0) == (res["left_covered_set"] > 0)
