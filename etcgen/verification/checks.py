@@ -269,19 +269,13 @@ class Verifier:
             "steps": int(th0.size),
             "left_covered_set": int(outside.sum()),
             "not_in_xi_after_400_ms": int((~settled).sum()),
-            "worst": [
-                {"from_deg": float(a), "to_deg": float(b)}
-                for a, b in zip(th0[outside][:10], r[outside][:10], strict=True)
-            ],
+            "worst": _runs(th0[outside], r[outside]),
             "with_governor": {
                 "e_gov_deg": e_gov,
                 "governed_samples": governed,
                 "left_covered_set": int(uncovered.sum()),
                 "not_in_xi_after_400_ms": int((~settled_gov).sum()),
-                "worst": [
-                    {"from_deg": float(a), "to_deg": float(b)}
-                    for a, b in zip(th0[uncovered][:10], r[uncovered][:10], strict=True)
-                ],
+                "worst": _runs(th0[uncovered], r[uncovered]),
             },
             "passed": bool(not outside.any() and settled.all()),
         }
@@ -411,6 +405,12 @@ class Verifier:
             if self.apply(x)[1][0] == z:
                 out.append(self.to_si(x)[0])
         return out
+
+
+def _runs(th0: Array, r: Array, most: int = 10) -> list[dict[str, float]]:
+    """The first ``most`` runs as {from_deg, to_deg}."""
+    pairs = zip(th0[:most], r[:most], strict=True)
+    return [{"from_deg": float(a), "to_deg": float(b)} for a, b in pairs]
 
 
 def _interior(H: Polytope, x: Array, depth: float) -> bool:
