@@ -6,7 +6,7 @@ One sample, in this order (the C API contract of the estimation issue):
    ``BAD_INPUT``. The measurement update is skipped (the estimate keeps its prediction), the
    prefilter keeps its state, and the safe voltage is the law's previous voltage (plus the
    load offset), which holds the plate near where it is; the UKF still predicts with it.
-2. prefilter r_f with ref (clamped to the travel, paper Sec. V);
+2. prefilter r_f with ref (clamped to the travel less ``prefilter.stop_inset_deg``, paper Sec. V);
 3. UKF measurement update with theta_meas (gating inside the filter);
 4. the estimate is clamped to the law's input box (``meta["input_box_si"]``) so that a
    momentarily wild estimate is never a bad input to the law; then the prefilter's rest snap

@@ -124,7 +124,7 @@ def test_sources(
         "max_event_share": vec.STEP_MAX_EVENT_SHARE,
         "u_max": p.limits.u_max_V,
         "du_max": p.limits.du_max_V,
-        "theta_min": Prefilter.from_params(p).r_min_deg,  # where an invalid init starts
+        "r_min": Prefilter.from_params(p).r_min_deg,  # the lowest reference: an invalid init
         "levels": art.n_levels,
         "reacquire": p.ukf.gate_reacquire,
         **common,

@@ -25,7 +25,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from etcgen.config import stored_params
-from etcgen.control.governor import governor_step_deg, largest_rest_step_deg, off_lh_edges
+from etcgen.control.governor import (
+    governed_reference,
+    governor_step_deg,
+    largest_rest_step_deg,
+    off_lh_edges,
+)
 from etcgen.control.prefilter import Prefilter
 from etcgen.geometry import Polytope
 from etcgen.synthesis.artifact import ControllerArtifact
@@ -298,13 +303,15 @@ class Verifier:
             rf = np.where((np.abs(r - rf) <= pf.snap_deg) & at_rest & (pf.snap_deg > 0), r, rf)
             X[:, I_R] = rf
             du, lev = self.apply(X)
-            th = X[:, I_TH]  # theta is not scaled internally
-            ask = (lev == OUTSIDE) & (e_gov > 0) & (np.abs(rf - th) > e_gov)
-            if ask.any():
+            gov: dict[int, float] = {}  # the step's governor (theta is not scaled internally)
+            for i in np.flatnonzero(lev == OUTSIDE):
+                g = governed_reference(float(X[i, I_TH]), float(rf[i]), e_gov)
+                if g is not None:
+                    gov[int(i)] = pf.clamp(g)
+            if gov:
+                ask = np.fromiter(gov, dtype=np.intp)
                 G = X[ask].copy()
-                G[:, I_R] = np.clip(
-                    th[ask] + np.sign(rf[ask] - th[ask]) * e_gov, pf.r_min_deg, pf.r_max_deg
-                )
+                G[:, I_R] = list(gov.values())
                 du_g, lev_g = self.apply(G)
                 du[ask], lev[ask] = du_g, lev_g
                 governed += int((lev_g >= 0).sum())
