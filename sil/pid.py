@@ -11,6 +11,11 @@ and the damping optimum sets every characteristic ratio D_i = a_i^2 / (a_{i-1} a
   a2 = a3^2 / (2 a4), a1 = a2^2 / (2 a3), a0 = a1^2 / (2 a2).
 Friction compensation: 0.7 M_C R_a / (K_t K_ch) sign(e) outside a dead zone of 1.5 quanta;
 limp-home compensation: the spring preload, sign(theta - theta_LH); spring slope feedforward.
+Limits, through eq. (8) with omega from the filtered derivative: the design current, and the
+design speed by a first-order speed loop: u is capped at the voltage whose current
+J (omega_max - omega) / (K_t T_w) + M_C / K_t (plus the spring's holding voltage) would drive
+omega towards omega_max in T_w (symmetric for -omega_max). Without it the 15 deg stairs reached
+198 rad/s on the nominal plant (limit 150) and 253 rad/s on drawn plants.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from sil.cbuild import ROOT, build_shared, load
 
 PID_DIR = ROOT / "firmware" / "pid"
 FRICTION_COMP_SHARE = 0.7  # of M_C: full compensation overshoots (measured 0.16 vs 0.12 deg)
+SPEED_LOOP_T = 0.01  # s, T_w of the speed limiter (two samples: the derivative lags ~1.5 T)
 DEAD_ZONE_QUANTA = 1.5  # friction compensation and integrator dead zone, in quanta
 SETPOINT_WEIGHT = 0.0  # u_P = K_P (b r - theta): b = 0 is I-PD, no overshoot from the PID zeros
 
@@ -79,6 +85,9 @@ class PidController:
                 "K_v_V_s_per_rad": m.K_v_V_s_per_rad,
                 "K_ch": m.K_ch,
                 "deg_per_motor_rad": p.deg_per_motor_rad,
+                "omega_max_rad_s": p.design.omega_max_rad_s,
+                "speed_gain_A_per_rad_s": m.J_kg_m2 / (m.K_t_Nm_per_A * SPEED_LOOP_T),
+                "u_friction_full_V": p.friction.M_C_Nm * v_per_Nm,
             },
         )
         self.state = self.ffi.new("etc_pid_state_t *")

@@ -2,6 +2,10 @@
 
 static float clampf(float x, float lo, float hi) { return (x < lo) ? lo : ((x > hi) ? hi : x); }
 
+static float minf(float a, float b) { return (a < b) ? a : b; }
+
+static float maxf(float a, float b) { return (a > b) ? a : b; }
+
 static int is_finite(float x) { return (x - x) == 0.0f; } /* false for NaN and +-inf */
 
 static float sign_dead(float x, float dead) {
@@ -26,7 +30,7 @@ void etc_pid_init(const etc_pid_params_t *p, etc_pid_state_t *s, float theta_mea
 
 float etc_pid_step(const etc_pid_params_t *p, etc_pid_state_t *s, float theta_meas_deg,
                    float ref_deg) {
-    float e, a, u_lin, u, omega, u_lo, u_hi;
+    float e, a, u_lin, u, omega, u_lo, u_hi, u_ff, u_w, u_emf;
     if (!is_finite(theta_meas_deg) || !is_finite(ref_deg)) {
         return s->u_prev_V; /* NaN/inf input: hold the previous voltage, state untouched */
     }
@@ -44,6 +48,15 @@ float etc_pid_step(const etc_pid_params_t *p, etc_pid_state_t *s, float theta_me
     omega = s->d_filtered_deg_s / p->deg_per_motor_rad;
     u_lo = ((-p->i_max_A * p->R_a_ohm) + (p->K_v_V_s_per_rad * omega)) / p->K_ch;
     u_hi = ((p->i_max_A * p->R_a_ohm) + (p->K_v_V_s_per_rad * omega)) / p->K_ch;
+    /* speed limit: at most the current that brings omega to +-omega_max in T_w (first order),
+     * on top of what holds a speed against the spring and Coulomb friction, through eq. (8) */
+    u_ff = spring_ff(p, theta_meas_deg);
+    u_w = (p->R_a_ohm * p->speed_gain_A_per_rad_s) / p->K_ch;
+    u_emf = (p->K_v_V_s_per_rad * omega) / p->K_ch;
+    u_hi = minf(u_hi, ((u_ff + u_emf) + p->u_friction_full_V) +
+                          (u_w * (p->omega_max_rad_s - omega)));
+    u_lo = maxf(u_lo, ((u_ff + u_emf) - p->u_friction_full_V) -
+                          (u_w * (p->omega_max_rad_s + omega)));
     u_lo = (u_lo > (s->u_prev_V - p->du_max_V)) ? u_lo : (s->u_prev_V - p->du_max_V);
     u_hi = (u_hi < (s->u_prev_V + p->du_max_V)) ? u_hi : (s->u_prev_V + p->du_max_V);
     u_lo = (u_lo > -p->u_max_V) ? u_lo : -p->u_max_V;

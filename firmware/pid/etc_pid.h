@@ -1,7 +1,7 @@
 /* PID + feedforward baseline for the electronic throttle (Deur et al., IEEE TIA 40(3) 2004, the
  * paper's reference [3]): PID tuned by the damping optimum on the linearised plant, with a
  * setpoint weight on P and D on the measurement (fewer controller zeros: less overshoot), the
- * current limited through eq. (8), friction
+ * current limited through eq. (8), the speed limited by a first-order speed loop, friction
  * compensation M_C sign(e) with a dead zone, limp-home compensation (the spring preload jump,
  * sign of theta - theta_LH) and spring slope feedforward. Static memory, C99, no floats beyond
  * float32. All angles in degrees, voltages in volts, times in seconds. */
@@ -29,6 +29,9 @@ typedef struct etc_pid_params {
     float K_v_V_s_per_rad; /* back-EMF constant */
     float K_ch;           /* chopper gain */
     float deg_per_motor_rad; /* plate degrees per motor radian, 180 / (pi N) */
+    float omega_max_rad_s; /* speed limit: the voltage is capped so |omega| approaches it */
+    float speed_gain_A_per_rad_s; /* J / (K_t T_w): current per rad/s below the speed limit */
+    float u_friction_full_V; /* M_C R_a / (K_t K_ch): holds a speed against Coulomb friction */
 } etc_pid_params_t;
 
 typedef struct etc_pid_state {

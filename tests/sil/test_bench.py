@@ -87,6 +87,15 @@ def test_pid_baseline_on_the_2deg_square() -> None:
     assert rec.max_abs_current.max() <= P.limits.i_a_max_A
 
 
+def test_pid_keeps_the_speed_limit_on_15deg_steps() -> None:
+    """The speed loop of the baseline keeps |omega_m| within the plant's limit on the 15 deg
+    stairs (without it: 198 rad/s), while the first samples still get the full design current."""
+    rec = run(PidController(P), SCENARIOS["stairs15"], P)
+    assert rec.max_abs_omega.max() <= P.limits.omega_max_rad_s
+    assert rec.max_abs_current.max() >= 0.95 * P.design.i_a_max_A
+    assert rec.max_abs_current.max() <= P.limits.i_a_max_A
+
+
 def test_pid_survives_nan_measurement() -> None:
     c = PidController(P)
     c.init(30.0)
