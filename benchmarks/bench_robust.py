@@ -8,7 +8,8 @@ Run:  python benchmarks/bench_robust.py [--draws 50] [--seed 0] [--json FILE] [-
 
 Prints per controller the worst settling, overshoot, current and speed excess over the limits
 (2 A, 150 rad/s) and the fallback samples, then the draws behind the worst settling and
-overshoot, and the share of scenario runs that meet 100 ms / 0.2 deg.
+overshoot, and the share of scenario runs that meet 100 ms / 0.2 deg; then per step size
+(|step| <= 2 deg, above) how many of the steps settle later than 100 ms or overshoot 0.2 deg.
 """
 
 from __future__ import annotations
@@ -17,12 +18,27 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 from etcgen.config import load_params
 from etcgen.synthesis.controller import cached_synthesis
 from sil.bench import run_robust
 
 SETTLE_MS, OVERSHOOT_DEG = 100.0, 0.2  # Sec. II-A demand 1; the issue's overshoot bound
+SMALL_STEP_DEG = 2.0  # the small-step class of the per-step breakdown
+
+
+def step_breakdown(rows: list[dict[str, Any]], controller: str) -> str:
+    """Steps of one controller by size class: total, slow (> SETTLE_MS), overshooting."""
+    steps = [s for r in rows if r["controller"] == controller for s in r["steps"]]
+    out = []
+    for small in (True, False):
+        label = f"{'<=' if small else '>'} {SMALL_STEP_DEG:g} deg"
+        cls = [s for s in steps if (abs(s["step_deg"]) <= SMALL_STEP_DEG + 1e-9) == small]
+        slow = sum(1e3 * s["settling_s"] > SETTLE_MS for s in cls)
+        over = sum(s["overshoot_deg"] > OVERSHOOT_DEG for s in cls)
+        out.append(f"{label}: {len(cls)} steps, {slow} slow, {over} overshoot")
+    return "; ".join(out)
 
 
 def main() -> None:
@@ -54,6 +70,8 @@ def main() -> None:
             f"fallback samples {w['fallback_samples']}; {ok}/{len(rows)} runs within "
             f"{SETTLE_MS:.0f} ms and {OVERSHOOT_DEG} deg"
         )
+    for name in rob["worst"]:
+        print(f"{name} per step: {step_breakdown(rob['rows'], name)}")
     if args.json:
         Path(args.json).write_text(json.dumps(rob, indent=1) + "\n")
 
