@@ -115,7 +115,7 @@ def random_runs(
 def test_random_references_limits(random_runs: list[tuple[RunResult, RunResult]]) -> None:
     for tom, pid in random_runs:
         _check_limits(tom)
-        assert pid.max_current_A <= I_MAX_A  # the PID has no speed limit (it reaches 200 rad/s)
+        assert pid.max_current_A <= I_MAX_A and pid.max_omega_rad_s <= W_MAX, pid.scenario
 
 
 @pytest.mark.xfail(strict=True, reason=KNOWN_GAP)
@@ -130,8 +130,10 @@ def robust(default_artifact: ControllerArtifact, params: ThrottleParams) -> dict
 
 
 def test_robustness_three_plants_limits(robust: dict) -> None:
-    w = robust["worst"]["tom"]
-    assert w["current_excess"] <= 0.4 and w["speed_excess"] <= 0.4, w
+    """Both controllers within the issue's 40 % bound on current and speed excess."""
+    for name in ("tom", "pid"):
+        w = robust["worst"][name]
+        assert w["current_excess"] <= 0.4 and w["speed_excess"] <= 0.4, (name, w)
     assert len(robust["rows"]) == 3 * 3 * 2  # draws x scenarios x controllers
 
 
