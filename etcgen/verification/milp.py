@@ -8,9 +8,12 @@ the state x_k (internal coordinates), the input change du_k, one binary per cand
 A_i x_k + B_i u_k + f_i when dynamics i is active and 0 otherwise; x_N must lie in one of the
 target polytopes (one binary each). ``min_steps`` tries N = 1, 2, ... up to a limit.
 
-Candidate dynamics per step are those whose cell meets an interval over-approximation of the
-states reachable in k steps (propagated through every candidate's affine map), which keeps the
-program small without excluding any feasible path. Big-M constants come from the same boxes.
+Candidate dynamics per step are those whose cell meets a union of boxes that over-approximates
+the states reachable in k steps and from which the target can still be met
+(etcgen.verification.reach_boxes); that keeps the program small without excluding any feasible
+path, and the same boxes bound the variables. Two formulations: the convex hull of each step's
+disjunction (the default; its relaxation is tight, so infeasibility proofs are fast) and big-M,
+kept as a cross-check.
 """
 
 from __future__ import annotations
@@ -20,14 +23,16 @@ import os
 import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import Bounds, LinearConstraint, milp
-from scipy.sparse import lil_matrix
+from scipy.sparse import coo_matrix
 
 from etcgen.config import ThrottleParams
 from etcgen.model.pwa import NX, PWAModel
+from etcgen.verification.reach_boxes import Reach, reach
 
 Array = NDArray[np.float64]
 
@@ -37,6 +42,10 @@ BIG_M_PAD = 1.0  # added to every big-M bound (internal units)
 #: closed cells share facets, and a plan on a facet could use a dynamics that the model's
 #: lowest-index tie rule would not apply there.
 CELL_MARGIN = 1e-6
+#: The plan's end state must lie this far inside a target piece: HiGHS holds rows to about
+#: 1e-7, and a plan is only reported feasible once its replay (``plan_reaches``) ends in the
+#: target with PLAN_SLACK.
+TARGET_MARGIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -91,15 +100,8 @@ def _propagate(
     return nlo, nhi
 
 
-def _meets(model: PWAModel, i: int, lo: Array, hi: Array, u_lo: float, u_hi: float) -> bool:
-    """Cheap necessary test: no single cell row excludes the whole box."""
-    d = model.dynamics[i]
-    zlo, zhi = np.append(lo, u_lo), np.append(hi, u_hi)
-    row_min = np.where(d.H > 0, d.H * zlo, d.H * zhi).sum(axis=1)
-    return bool(np.all(row_min <= d.h + 1e-9))
-
-
 FEASIBLE, INFEASIBLE, UNKNOWN = "feasible", "infeasible", "unknown"
+FORMULATIONS = ("hull", "bigm")
 #: Slack of the plan replay's checks (V, A, rad/s; target rows in internal units).
 PLAN_SLACK = 1e-9
 
@@ -137,12 +139,20 @@ def reachable_within(
     target: Target,
     steps: int,
     time_limit_s: float = MILP_TIME_LIMIT_S,
+    formulation: str = "hull",
 ) -> tuple[str, Array]:
     """Whether some admissible input sequence brings xbar0 = [x0, r] into the target in exactly
     ``steps`` steps: (FEASIBLE, du sequence), (INFEASIBLE, []) or (UNKNOWN, []) when HiGHS hit
-    its time limit."""
+    its time limit. FEASIBLE is certified: the plan replays on the DT model (``plan_reaches``).
+    ``formulation`` is "hull" (convex hull, the default) or "bigm"."""
+    if formulation not in FORMULATIONS:
+        raise ValueError(f"formulation: {formulation!r} is not one of {', '.join(FORMULATIONS)}")
     x0 = model.to_internal(np.asarray(x0_si, dtype=float))
-    return _solve(p, model, x0, r_deg, target, steps, time_limit_s)
+    solve = _solve_hull if formulation == "hull" else _solve_bigm
+    status, du = solve(p, model, x0, r_deg, target, steps, time_limit_s)
+    if status == FEASIBLE and not plan_reaches(p, model, x0_si, r_deg, target, du):
+        return UNKNOWN, np.array([])  # the solver's plan does not replay: no certificate
+    return status, du
 
 
 def min_steps(
@@ -153,11 +163,12 @@ def min_steps(
     target: Target,
     max_steps: int,
     time_limit_s: float = MILP_TIME_LIMIT_S,
+    formulation: str = "hull",
 ) -> MinTimeResult:
     """Fewest steps N <= max_steps to bring xbar0 = [x0, r] into the target, or None.
     A horizon whose MILP times out ends the search with status "unknown at N"."""
     for n in range(1, max_steps + 1):
-        status, du = reachable_within(p, model, x0_si, r_deg, target, n, time_limit_s)
+        status, du = reachable_within(p, model, x0_si, r_deg, target, n, time_limit_s, formulation)
         if status == FEASIBLE:
             return MinTimeResult(n, du, "optimal")
         if status == UNKNOWN:
@@ -165,7 +176,96 @@ def min_steps(
     return MinTimeResult(None, np.array([]), f"infeasible up to {max_steps} steps")
 
 
-def _solve(
+def _reach_boxes(
+    p: ThrottleParams,
+    model: PWAModel,
+    x0: Array,
+    N: int,
+    target: Target,
+    r: float,
+) -> Reach | None:
+    """The reachable boxes and candidate dynamics per step (etcgen.verification.reach_boxes),
+    or None if the target is provably out of reach in N steps."""
+    lo, hi = _state_box(model, p)
+    return reach(p, model, x0, N, list(target.pieces), r, lo, hi)
+
+
+class _Program:
+    """A mixed-integer feasibility program built row by row: named variable blocks with
+    bounds, sparse rows lo <= a x <= hi, solved by HiGHS (scipy.optimize.milp)."""
+
+    def __init__(self) -> None:
+        self.idx: dict[tuple[Any, ...], int] = {}
+        self.lb: list[float] = []
+        self.ub: list[float] = []
+        self.integer: list[float] = []
+        self.rows: list[tuple[dict[int, float], float, float]] = []
+
+    def var(self, key: tuple[Any, ...], lo: Array | float, hi: Array | float, n: int = 1) -> int:
+        """A block of n variables lo <= v <= hi; its first index."""
+        self.idx[key] = start = len(self.lb)
+        self.lb += list(np.broadcast_to(lo, n).astype(float))
+        self.ub += list(np.broadcast_to(hi, n).astype(float))
+        self.integer += [0.0] * n
+        return start
+
+    def binary(self, key: tuple[Any, ...]) -> int:
+        v = self.var(key, 0.0, 1.0)
+        self.integer[v] = 1.0
+        return v
+
+    def add(self, coefs: dict[int, float], lo: float, hi: float) -> None:
+        self.rows.append((coefs, lo, hi))
+
+    def _run(self, c: Array, integer: bool, time_limit_s: float) -> Any:
+        ri = [q for q, (co, _, _) in enumerate(self.rows) for _ in co]
+        ci = [c for co, _, _ in self.rows for c in co]
+        vals = [v for co, _, _ in self.rows for v in co.values()]
+        C = coo_matrix((vals, (ri, ci)), shape=(len(self.rows), len(self.lb))).tocsr()
+        lo_v = np.array([row[1] for row in self.rows])
+        hi_v = np.array([row[2] for row in self.rows])
+        with stdout_to_stderr():
+            return milp(
+                c,
+                constraints=LinearConstraint(C, lo_v, hi_v),
+                integrality=np.array(self.integer) if integer else None,
+                bounds=Bounds(np.array(self.lb), np.array(self.ub)),
+                options={"time_limit": time_limit_s},
+            )
+
+    def solve(self, time_limit_s: float) -> tuple[str, Array]:
+        """(FEASIBLE, x), (INFEASIBLE, []) or (UNKNOWN, []) at the time limit."""
+        res = self._run(np.zeros(len(self.lb)), True, time_limit_s)
+        if res.status == 0 and res.x is not None:
+            return FEASIBLE, np.asarray(res.x)
+        if res.status == 2:  # HiGHS proved infeasibility
+            return INFEASIBLE, np.array([])
+        return UNKNOWN, np.array([])  # time limit (1) or another non-final status
+
+
+def _input_rows(prog: _Program, p: ThrottleParams, xs: int, du: int) -> None:
+    """|u| <= u_max with u = u_prev + du; |i_a| <= i_max from eq. (8): |K_ch u - K_v w| <= R_a i."""
+    lim, m = p.limits, p.motor
+    v_max = p.design.i_a_max_A * m.R_a_ohm
+    prog.add({xs + 3: 1.0, du: 1.0}, -lim.u_max_V, lim.u_max_V)
+    prog.add({xs + 3: m.K_ch, du: m.K_ch, xs: -m.K_v_V_s_per_rad}, -v_max, v_max)
+
+
+def _x_blocks(R: Reach, x0: Array) -> _Program:
+    """A program with the state blocks x_0 = x0, x_1 .. x_N inside the reach boxes."""
+    prog = _Program()
+    prog.var(("x", 0), x0, x0, NX)
+    for k, st in enumerate(R.steps[1:], start=1):
+        prog.var(("x", k), st.lo[:NX], st.hi[:NX], NX)
+    prog.var(("x", len(R.steps)), R.final_lo, R.final_hi, NX)
+    return prog
+
+
+def _plan(prog: _Program, sol: Array, N: int) -> Array:
+    return np.array([sol[prog.idx[("du", k)]] for k in range(N)])
+
+
+def _solve_bigm(
     p: ThrottleParams,
     model: PWAModel,
     x0: Array,
@@ -174,69 +274,21 @@ def _solve(
     N: int,
     time_limit_s: float,
 ) -> tuple[str, Array]:
-    lim, m = p.limits, p.motor
-    box_lo, box_hi = _state_box(model, p)
-    # reachable boxes and candidate dynamics per step
-    los, his, cands = [x0.copy()], [x0.copy()], []
-    for _k in range(N):
-        lo, hi = los[-1], his[-1]
-        u_lo = max(-lim.u_max_V, lo[3] - lim.du_max_V)
-        u_hi = min(lim.u_max_V, hi[3] + lim.du_max_V)
-        cand = [d.index for d in model.dynamics if _meets(model, d.index, lo, hi, u_lo, u_hi)]
-        if not cand:
-            return INFEASIBLE, np.array([])
-        cands.append(cand)
-        nlo, nhi = _propagate(model, cand, lo, hi, u_lo, u_hi)
-        nlo, nhi = np.maximum(nlo, box_lo), np.minimum(nhi, box_hi)
-        if np.any(nlo > nhi):
-            return INFEASIBLE, np.array([])
-        los.append(nlo)
-        his.append(nhi)
-    # variable layout: per step k: x_k (NX), du_k, delta_{k,i}, z_{k,i} (NX each); then x_N, eta_j
-    idx: dict[tuple, int] = {}
-    nv = 0
-
-    def var(key: tuple, count: int = 1) -> int:
-        nonlocal nv
-        idx[key] = nv
-        nv += count
-        return idx[key]
-
-    for k in range(N):
-        var(("x", k), NX)
-        var(("du", k))
-        for i in cands[k]:
-            var(("d", k, i))
-            var(("z", k, i), NX)
-    var(("x", N), NX)
-    for j in range(len(target.pieces)):
-        var(("eta", j))
-    lb, ub = np.full(nv, -np.inf), np.full(nv, np.inf)
-    integrality = np.zeros(nv)
-    rows: list[tuple[dict[int, float], float, float]] = []
-
-    def add(coefs: dict[int, float], lo: float, hi: float) -> None:
-        rows.append((coefs, lo, hi))
-
-    for k in range(N + 1):
-        s = idx[("x", k)]
-        lb[s : s + NX], ub[s : s + NX] = los[k], his[k]
-    s = idx[("x", 0)]
-    lb[s : s + NX], ub[s : s + NX] = x0, x0
-    v_max = p.design.i_a_max_A * m.R_a_ohm  # |K_ch u - K_v omega| <= R_a i_max, eq. (8)
-    for k in range(N):
-        xs, du = idx[("x", k)], idx[("du", k)]
-        lb[du], ub[du] = -lim.du_max_V, lim.du_max_V
-        # |u| <= u_max with u = u_prev + du;  |i_a| <= i_max, eq. (8): (K_ch u - K_v w) / R_a
-        add({xs + 3: 1.0, du: 1.0}, -lim.u_max_V, lim.u_max_V)
-        add({xs + 3: m.K_ch, du: m.K_ch, xs: -m.K_v_V_s_per_rad}, -v_max, v_max)
-        add({idx[("d", k, i)]: 1.0 for i in cands[k]}, 1.0, 1.0)
-        zlo = np.append(los[k], max(-lim.u_max_V, los[k][3] - lim.du_max_V))
-        zhi = np.append(his[k], min(lim.u_max_V, his[k][3] + lim.du_max_V))
-        for i in cands[k]:
+    """Big-M formulation: per step and candidate dynamics a binary delta and the successor
+    part z = delta (A x + B u + f), the cell rows relaxed by M (1 - delta)."""
+    R = _reach_boxes(p, model, x0, N, target, r)
+    if R is None:
+        return INFEASIBLE, np.array([])
+    prog = _x_blocks(R, x0)
+    for k, st in enumerate(R.steps):
+        xs = prog.idx[("x", k)]
+        du = prog.var(("du", k), -p.limits.du_max_V, p.limits.du_max_V)
+        _input_rows(prog, p, xs, du)
+        zlo, zhi = st.lo, st.hi
+        parts: list[int] = []
+        for i in st.cells:
             d = model.dynamics[i]
-            dv = idx[("d", k, i)]
-            integrality[dv], lb[dv], ub[dv] = 1, 0, 1
+            dv = prog.binary(("d", k, i))
             # cell rows with big-M: H [x; u_prev + du] <= h - margin + M (1 - delta)
             row_max = np.where(d.H > 0, d.H * zhi, d.H * zlo).sum(axis=1)
             for q in range(len(d.h)):
@@ -245,10 +297,11 @@ def _solve(
                 co[xs + 3] += d.H[q, NX]
                 co[du] = d.H[q, NX]
                 co[dv] = big
-                add(co, -np.inf, d.h[q] - CELL_MARGIN + big)
+                prog.add(co, -np.inf, d.h[q] - CELL_MARGIN + big)
             # z = delta * (A x + B u + f): |z - (A x + B u + f)| <= M (1 - delta), |z| <= M delta
-            y_lo, y_hi = _propagate(model, [i], los[k], his[k], zlo[NX], zhi[NX])
-            zs = idx[("z", k, i)]
+            y_lo, y_hi = _propagate(model, [i], zlo[:NX], zhi[:NX], zlo[NX], zhi[NX])
+            zs = prog.var(("z", k, i), -np.inf, np.inf, NX)
+            parts.append(zs)
             for j in range(NX):
                 big = max(abs(y_lo[j]), abs(y_hi[j])) + BIG_M_PAD
                 aff = {xs + c: -d.A[j, c] for c in range(NX)}
@@ -258,46 +311,111 @@ def _solve(
                     co = {key: sign * v for key, v in aff.items()}
                     co[zs + j] = sign * 1.0
                     co[dv] = big
-                    add(co, -np.inf, sign * d.f[j] + big)
-                add({zs + j: 1.0, dv: -big}, -np.inf, 0.0)
-                add({zs + j: -1.0, dv: -big}, -np.inf, 0.0)
-        xn = idx[("x", k + 1)]
+                    prog.add(co, -np.inf, sign * d.f[j] + big)
+                prog.add({zs + j: 1.0, dv: -big}, -np.inf, 0.0)
+                prog.add({zs + j: -1.0, dv: -big}, -np.inf, 0.0)
+        prog.add({prog.idx[("d", k, i)]: 1.0 for i in st.cells}, 1.0, 1.0)
+        xn = prog.idx[("x", k + 1)]
         for j in range(NX):
-            co = {xn + j: 1.0}
-            for i in cands[k]:
-                co[idx[("z", k, i)] + j] = -1.0
-            add(co, 0.0, 0.0)
+            prog.add({xn + j: 1.0, **{zs + j: -1.0 for zs in parts}}, 0.0, 0.0)
     # terminal set: [x_N, r] in one of the target pieces
-    xN = idx[("x", N)]
+    xN = prog.idx[("x", N)]
     etas = []
-    for j, (A, b) in enumerate(target.pieces):
-        ev = idx[("eta", j)]
+    for j in R.pieces:
+        A, b = target.pieces[j]
+        ev = prog.binary(("eta", j))
         etas.append(ev)
-        integrality[ev], lb[ev], ub[ev] = 1, 0, 1
-        zlo, zhi = np.append(los[N], r), np.append(his[N], r)
+        zlo, zhi = np.append(R.final_lo, r), np.append(R.final_hi, r)
         row_max = np.where(A > 0, A * zhi, A * zlo).sum(axis=1)
         for q in range(len(b)):
             big = max(row_max[q] - b[q], 0.0) + BIG_M_PAD
             co = {xN + c: A[q, c] for c in range(NX)}
             co[ev] = big
-            add(co, -np.inf, b[q] - A[q, NX] * r + big)
-    add({ev: 1.0 for ev in etas}, 1.0, np.inf)
-    C = lil_matrix((len(rows), nv))
-    lo_v, hi_v = np.empty(len(rows)), np.empty(len(rows))
-    for q, (co, lo_, hi_) in enumerate(rows):
-        for key, v in co.items():
-            C[q, key] = v
-        lo_v[q], hi_v[q] = lo_, hi_
-    with stdout_to_stderr():
-        res = milp(
-            np.zeros(nv),
-            constraints=LinearConstraint(C.tocsr(), lo_v, hi_v),
-            integrality=integrality,
-            bounds=Bounds(lb, ub),
-            options={"time_limit": time_limit_s},
-        )
-    if res.status == 0 and res.x is not None:
-        return FEASIBLE, np.array([res.x[idx[("du", k)]] for k in range(N)])
-    if res.status == 2:  # HiGHS proved infeasibility
+            prog.add(co, -np.inf, b[q] - TARGET_MARGIN - A[q, NX] * r + big)
+    prog.add({ev: 1.0 for ev in etas}, 1.0, np.inf)
+    status, sol = prog.solve(time_limit_s)
+    return status, (_plan(prog, sol, N) if status == FEASIBLE else np.array([]))
+
+
+def _solve_hull(
+    p: ThrottleParams,
+    model: PWAModel,
+    x0: Array,
+    r: float,
+    target: Target,
+    N: int,
+    time_limit_s: float,
+) -> tuple[str, Array]:
+    """Convex-hull (disaggregated) formulation: per step the state and input split into one
+    copy per candidate dynamics, x = sum_i x_i, u = sum_i u_i, with H_i [x_i; u_i] <= h_i delta_i
+    and the reach box scaled by delta_i; the successor is sum_i A_i x_i + B_i u_i + f_i delta_i
+    (eq. 11 on the active one). Its LP relaxation is the convex hull of each step's
+    disjunction, far tighter than big-M, which is what lets HiGHS prove infeasibility.
+    The terminal union is split the same way."""
+    R = _reach_boxes(p, model, x0, N, target, r)
+    if R is None:
         return INFEASIBLE, np.array([])
-    return UNKNOWN, np.array([])  # time limit (1) or another non-final status
+    prog = _hull_program(p, model, x0, r, target, R)
+    status, sol = prog.solve(time_limit_s)
+    return status, (_plan(prog, sol, N) if status == FEASIBLE else np.array([]))
+
+
+def _hull_program(
+    p: ThrottleParams, model: PWAModel, x0: Array, r: float, target: Target, R: Reach
+) -> _Program:
+    prog = _x_blocks(R, x0)
+    for k, st in enumerate(R.steps):
+        xs = prog.idx[("x", k)]
+        du = prog.var(("du", k), -p.limits.du_max_V, p.limits.du_max_V)
+        _input_rows(prog, p, xs, du)
+        split: dict[int, int] = {}
+        for i, (zlo, zhi) in st.cells.items():
+            d = model.dynamics[i]
+            dv = prog.binary(("d", k, i))
+            zs = split[i] = prog.var(("xu", k, i), np.minimum(zlo, 0), np.maximum(zhi, 0), NX + 1)
+            for q in range(len(d.h)):  # H_i [x_i; u_i] <= (h_i - margin) delta_i
+                co = {zs + c: d.H[q, c] for c in range(NX + 1)}
+                co[dv] = -(d.h[q] - CELL_MARGIN)
+                prog.add(co, -np.inf, 0.0)
+            for c in range(NX + 1):  # lo delta_i <= [x_i; u_i] <= hi delta_i
+                prog.add({zs + c: 1.0, dv: -zhi[c]}, -np.inf, 0.0)
+                prog.add({zs + c: 1.0, dv: -zlo[c]}, 0.0, np.inf)
+        prog.add({prog.idx[("d", k, i)]: 1.0 for i in st.cells}, 1.0, 1.0)
+        for c in range(NX):  # x = sum_i x_i
+            prog.add({xs + c: 1.0, **{zs + c: -1.0 for zs in split.values()}}, 0.0, 0.0)
+        # u_prev + du = sum_i u_i
+        prog.add({xs + 3: 1.0, du: 1.0, **{zs + NX: -1.0 for zs in split.values()}}, 0.0, 0.0)
+        xn = prog.idx[("x", k + 1)]
+        for j in range(NX):  # eq. (11): x+ = sum_i A_i x_i + B_i u_i + f_i delta_i
+            co = {xn + j: 1.0}
+            for i, zs in split.items():
+                d = model.dynamics[i]
+                for c in range(NX):
+                    co[zs + c] = co.get(zs + c, 0.0) - d.A[j, c]
+                co[zs + NX] = -d.B[j]
+                co[prog.idx[("d", k, i)]] = -d.f[j]
+            prog.add(co, 0.0, 0.0)
+    _hull_terminal(prog, target, R, r, prog.idx[("x", len(R.steps))])
+    return prog
+
+
+def _hull_terminal(prog: _Program, target: Target, R: Reach, r: float, xN: int) -> None:
+    """[x_N, r] in one target piece: x_N = sum_j y_j, A_j [y_j; r eta_j] <= b_j eta_j, the
+    final reach box scaled by eta_j; only the pieces that box can meet."""
+    lo, hi = R.final_lo, R.final_hi
+    parts = []
+    for j in R.pieces:
+        A, b = target.pieces[j]
+        ev = prog.binary(("eta", j))
+        ys = prog.var(("y", j), np.minimum(lo, 0), np.maximum(hi, 0), NX)
+        parts.append((ev, ys))
+        for q in range(len(b)):
+            co = {ys + c: A[q, c] for c in range(NX)}
+            co[ev] = A[q, NX] * r - (b[q] - TARGET_MARGIN)
+            prog.add(co, -np.inf, 0.0)
+        for c in range(NX):
+            prog.add({ys + c: 1.0, ev: -hi[c]}, -np.inf, 0.0)
+            prog.add({ys + c: 1.0, ev: -lo[c]}, 0.0, np.inf)
+    prog.add({ev: 1.0 for ev, _ in parts}, 1.0, 1.0)  # an empty row: infeasible
+    for c in range(NX):
+        prog.add({xN + c: 1.0, **{ys + c: -1.0 for _, ys in parts}}, 0.0, 0.0)

@@ -10,6 +10,7 @@ import pytest
 from etcgen.config import load_params
 from etcgen.model.pwa import PWAModel
 from etcgen.verification.milp import (
+    FORMULATIONS,
     INFEASIBLE,
     Target,
     min_steps,
@@ -39,10 +40,13 @@ def in_t0(x: np.ndarray, r: float) -> bool:
 
 
 @pytest.mark.parametrize(("theta0", "step"), [(40.0, 0.5), (40.0, 1.0), (70.0, -1.0)])
-def test_min_time_plan_is_real_and_minimal(theta0: float, step: float) -> None:
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_min_time_plan_is_real_and_minimal(theta0: float, step: float, formulation: str) -> None:
+    """Both formulations (written apart) find a plan that replays, and prove one step fewer
+    infeasible; so they agree on the minimum."""
     u0 = hold_voltage(P, theta0)
     x0 = np.array([0.0, theta0, 0.0, u0])
-    res = min_steps(P, MODEL, x0, theta0 + step, T0, max_steps=6)
+    res = min_steps(P, MODEL, x0, theta0 + step, T0, max_steps=6, formulation=formulation)
     assert res.steps is not None
     # the plan, replayed on the DT model, reaches the target within every limit
     x, u = x0.copy(), u0
@@ -58,7 +62,8 @@ def test_min_time_plan_is_real_and_minimal(theta0: float, step: float) -> None:
     assert plan_reaches(P, MODEL, x0, theta0 + step, T0, res.inputs_du)
     # one step fewer is infeasible
     if res.steps > 1:
-        status, _ = reachable_within(P, MODEL, x0, theta0 + step, T0, res.steps - 1)
+        n = res.steps - 1
+        status, _ = reachable_within(P, MODEL, x0, theta0 + step, T0, n, formulation=formulation)
         assert status == INFEASIBLE
     # physical lower bound (throttle-parameters.md): a rest-to-rest move of 0.5 deg or more takes
     # longer than one 5 ms sample (bang-bang at the current limit: 1 deg ~ 10 ms)
@@ -102,3 +107,9 @@ def test_plan_replay_rejects_plans_that_miss_or_break_a_limit() -> None:
     assert not plan_reaches(P, MODEL, x0, theta0, T0, kick)
     # at rest in the target already: the empty plan is a certificate of 0 steps
     assert plan_reaches(P, MODEL, x0, theta0, T0, np.array([]))
+
+
+def test_unknown_formulation_is_refused() -> None:
+    x0 = np.array([0.0, 40.0, 0.0, hold_voltage(P, 40.0)])
+    with pytest.raises(ValueError, match="formulation: 'hull-ish'"):
+        reachable_within(P, MODEL, x0, 41.0, T0, 2, formulation="hull-ish")
