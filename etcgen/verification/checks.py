@@ -60,6 +60,9 @@ PREFILTER_SAMPLES = 80  # 400 ms
 INTERIOR_DEPTH = 1e-6
 #: HiGHS time limit per MILP of the optimality check (a timeout counts as "unknown").
 MILP_CHECK_TIME_S = 30.0
+#: The MILP formulation of the check (etcgen.verification.milp): the convex hull, whose
+#: relaxation proves "not in z - 1 steps" far faster than big-M (benchmarks/bench_milp.py).
+MILP_FORMULATION = "hull"
 
 
 @dataclass
@@ -351,20 +354,27 @@ class Verifier:
         by_plan = 0
         pm, model = self.aug.params, self.aug.model
         for z in range(1, N + 1):
-            for xs in self._interior_states(z, per, rng):
+            for xs in self.interior_states(z, per, rng):
                 plan = self._law_plan(xs, z)
                 if plan.size == z and plan_reaches(pm, model, xs[:4], float(xs[4]), target, plan):
                     now = FEASIBLE
                     by_plan += 1
                 else:
                     now, _ = reachable_within(
-                        pm, model, xs[:4], float(xs[4]), target, z, time_limit_s
+                        pm, model, xs[:4], float(xs[4]), target, z, time_limit_s, MILP_FORMULATION
                     )
                 if now == INFEASIBLE:
                     kind = "table_lower"
                 elif z > 1:
                     before, _ = reachable_within(
-                        pm, model, xs[:4], float(xs[4]), target, z - 1, time_limit_s
+                        pm,
+                        model,
+                        xs[:4],
+                        float(xs[4]),
+                        target,
+                        z - 1,
+                        time_limit_s,
+                        MILP_FORMULATION,
                     )
                     kind = {FEASIBLE: "table_higher", INFEASIBLE: "equal"}.get(before, "unknown")
                 else:
@@ -380,6 +390,8 @@ class Verifier:
             **counts,
             "equal_share": counts["equal"] / max(1, decided),
             "certified_by_plan": by_plan,
+            "formulation": MILP_FORMULATION,
+            "time_limit_s": time_limit_s,
             "mismatches": mismatches,
             "passed": counts["table_lower"] == 0 and counts["equal"] >= 0.98 * decided,
         }
@@ -397,7 +409,7 @@ class Verifier:
             X = self.aug.step(X, du)
         return np.array(plan)
 
-    def _interior_states(self, z: int, n: int, rng: np.random.Generator) -> list[Array]:
+    def interior_states(self, z: int, n: int, rng: np.random.Generator) -> list[Array]:
         """Up to n states (SI) whose law level is z, sampled in level-z regions and at least
         INTERIOR_DEPTH inside the region that holds them."""
         ks = self.art.regions_of_level(z)

@@ -233,11 +233,24 @@ class _Program:
                 options={"time_limit": time_limit_s},
             )
 
+    def _polished(self, x: Array, time_limit_s: float) -> Array:
+        """The solution again with its binaries fixed to 0 / 1 exactly (an LP): HiGHS accepts a
+        binary within 1e-6 of an integer, and in the hull formulation delta_i = 1 - 1e-6 scales
+        f_i (up to ~1e2 in internal units) into an error the plan replay would see."""
+        integer = np.array(self.integer) > 0
+        lb, ub = np.array(self.lb), np.array(self.ub)
+        lb[integer] = ub[integer] = np.round(x[integer])
+        fixed = _Program()
+        fixed.idx, fixed.rows, fixed.integer = self.idx, self.rows, [0.0] * len(self.lb)
+        fixed.lb, fixed.ub = list(lb), list(ub)
+        res = fixed._run(np.zeros(len(lb)), False, time_limit_s)
+        return np.asarray(res.x) if res.status == 0 and res.x is not None else x
+
     def solve(self, time_limit_s: float) -> tuple[str, Array]:
         """(FEASIBLE, x), (INFEASIBLE, []) or (UNKNOWN, []) at the time limit."""
         res = self._run(np.zeros(len(self.lb)), True, time_limit_s)
         if res.status == 0 and res.x is not None:
-            return FEASIBLE, np.asarray(res.x)
+            return FEASIBLE, self._polished(np.asarray(res.x), time_limit_s)
         if res.status == 2:  # HiGHS proved infeasibility
             return INFEASIBLE, np.array([])
         return UNKNOWN, np.array([])  # time limit (1) or another non-final status

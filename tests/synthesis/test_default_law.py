@@ -74,9 +74,13 @@ def test_law_is_quiet_at_rest_over_the_range(v: Verifier) -> None:
 
 
 def test_table_levels_against_the_milp(v: Verifier) -> None:
-    res = v.optimality(n=4, seed=7, time_limit_s=20.0, max_level=2)
-    assert res["states"] >= 3
+    """Levels 1-3: the table never promises fewer steps than the model allows, and the hull
+    MILP decides every state inside its time limit (its "not in z - 1 steps" proofs take
+    well under a second at these levels: benchmarks/bench_milp.py)."""
+    res = v.optimality(n=12, seed=7, time_limit_s=20.0, max_level=3)
+    assert res["states"] >= 9
     assert res["table_lower"] == 0, res["mismatches"]
+    assert res["unknown"] == 0, res["mismatches"]
 
 
 def test_prefilter_steps_settle_with_the_governor(v: Verifier) -> None:
