@@ -96,7 +96,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("sil", help="SIL bench: the paper's experiments in closed loop (Sec. V)")
     _common(b)
-    b.add_argument("--scenario", default="all", help="scenario name (sil/scenarios.py) or all")
+    b.add_argument(
+        "--scenario",
+        default="all",
+        help="scenario name (sil/scenarios.py), all (the paper's) or beyond (references no "
+        "issue names)",
+    )
     b.add_argument("--controller", choices=("tom", "pid", "both"), default="both")
     b.add_argument("--artifact", metavar="FILE", default=None, help="artifact (default: synth)")
     b.add_argument("--plant-config", metavar="FILE", default=None, help="simulated plant's file")

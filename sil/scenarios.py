@@ -3,6 +3,10 @@
 A scenario is a list of segments; each segment holds a reference (``("hold", r, seconds)``) or
 ramps it linearly (``("ramp", r_end, slope_deg_s)``). The plate starts at rest at the first
 reference, held for ``LEAD_S`` before the first change. Copy one to define your own.
+
+``BEYOND_PAPER`` holds references the paper and the issues do not name (large steps, stop to
+stop, sub-quantum steps through limp-home): ``etcgen sil --scenario beyond`` and
+``benchmarks/bench_beyond.py`` run them; no test asserts the paper's figures on them.
 """
 
 from __future__ import annotations
@@ -71,10 +75,52 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+BEYOND_PAPER: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario("step50", "-", 20.0, (("hold", 70.0, 0.4), ("hold", 20.0, 0.4))),
+        Scenario(
+            "steps25_50",
+            "-",
+            30.0,
+            (("hold", 55.0, 0.3), ("hold", 30.0, 0.3), ("hold", 80.0, 0.4), ("hold", 60.0, 0.3)),
+        ),
+        Scenario(
+            "stop_to_stop",
+            "-",
+            14.0,
+            (
+                ("hold", 12.8, 0.3),
+                ("hold", 13.5, 0.3),
+                ("hold", 103.4, 0.4),
+                ("hold", 102.0, 0.3),
+                ("hold", 12.8, 0.5),
+            ),
+        ),
+        Scenario(
+            "lh_crossing_02",
+            "-",
+            19.9,
+            (("hold", 20.1, 0.3), ("hold", 19.9, 0.3), ("hold", 20.05, 0.3), ("hold", 19.95, 0.3)),
+        ),
+        Scenario(
+            "quantum_steps",
+            "-",
+            40.0,
+            (("hold", 40.11, 0.3), ("hold", 40.0, 0.3), ("hold", 40.3, 0.3)),
+        ),
+    )
+}
+
+
 def select(name: str) -> list[Scenario]:
-    """One scenario by name, or all of them for ``all``."""
+    """One scenario by name (of ``SCENARIOS`` or ``BEYOND_PAPER``), all of the paper's for
+    ``all``, or all of ``BEYOND_PAPER`` for ``beyond``."""
     if name == "all":
         return list(SCENARIOS.values())
-    if name not in SCENARIOS:
-        raise KeyError(f"unknown scenario {name!r}; allowed: {', '.join(SCENARIOS)}, all")
-    return [SCENARIOS[name]]
+    if name == "beyond":
+        return list(BEYOND_PAPER.values())
+    known = {**SCENARIOS, **BEYOND_PAPER}
+    if name not in known:
+        raise KeyError(f"unknown scenario {name!r}; allowed: {', '.join(known)}, all, beyond")
+    return [known[name]]

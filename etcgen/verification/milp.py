@@ -86,18 +86,15 @@ def _state_box(model: PWAModel, p: ThrottleParams) -> tuple[Array, Array]:
 
 
 def _propagate(
-    model: PWAModel, cand: list[int], lo: Array, hi: Array, u_lo: float, u_hi: float
+    model: PWAModel, i: int, lo: Array, hi: Array, u_lo: float, u_hi: float
 ) -> tuple[Array, Array]:
-    """Interval hull of A_i x + B_i u + f_i over the box, for every candidate dynamics."""
+    """Interval hull of A_i x + B_i u + f_i over the box of (x, u)."""
     c, r = (lo + hi) / 2.0, (hi - lo) / 2.0
     uc, ur = (u_lo + u_hi) / 2.0, (u_hi - u_lo) / 2.0
-    nlo, nhi = np.full(NX, np.inf), np.full(NX, -np.inf)
-    for i in cand:
-        d = model.dynamics[i]
-        mid = d.A @ c + d.B * uc + d.f
-        rad = np.abs(d.A) @ r + np.abs(d.B) * ur
-        nlo, nhi = np.minimum(nlo, mid - rad), np.maximum(nhi, mid + rad)
-    return nlo, nhi
+    d = model.dynamics[i]
+    mid = d.A @ c + d.B * uc + d.f
+    rad = np.abs(d.A) @ r + np.abs(d.B) * ur
+    return mid - rad, mid + rad
 
 
 FEASIBLE, INFEASIBLE, UNKNOWN = "feasible", "infeasible", "unknown"
@@ -219,7 +216,7 @@ class _Program:
 
     def _run(self, c: Array, integer: bool, time_limit_s: float) -> Any:
         ri = [q for q, (co, _, _) in enumerate(self.rows) for _ in co]
-        ci = [c for co, _, _ in self.rows for c in co]
+        ci = [col for co, _, _ in self.rows for col in co]
         vals = [v for co, _, _ in self.rows for v in co.values()]
         C = coo_matrix((vals, (ri, ci)), shape=(len(self.rows), len(self.lb))).tocsr()
         lo_v = np.array([row[1] for row in self.rows])
@@ -312,7 +309,7 @@ def _solve_bigm(
                 co[dv] = big
                 prog.add(co, -np.inf, d.h[q] - CELL_MARGIN + big)
             # z = delta * (A x + B u + f): |z - (A x + B u + f)| <= M (1 - delta), |z| <= M delta
-            y_lo, y_hi = _propagate(model, [i], zlo[:NX], zhi[:NX], zlo[NX], zhi[NX])
+            y_lo, y_hi = _propagate(model, i, zlo[:NX], zhi[:NX], zlo[NX], zhi[NX])
             zs = prog.var(("z", k, i), -np.inf, np.inf, NX)
             parts.append(zs)
             for j in range(NX):

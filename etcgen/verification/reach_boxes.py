@@ -148,6 +148,7 @@ def reach(
     # per step: (parent box, dynamics, tightened [x; u] box, child box before merging)
     edges: list[list[tuple[int, int, Array, Array, int]]] = []
     width = np.maximum(state_hi - state_lo, 1e-12)
+    rows: dict[int, tuple[Array, Array]] = {}  # cell rows with the input rows, per dynamics
     for _k in range(N):
         children: list[tuple[Array, Array]] = []
         step_edges: list[tuple[int, int, Array, Array, int]] = []
@@ -157,7 +158,9 @@ def reach(
                 continue
             for i in cells.meeting(*z0):
                 d = model.dynamics[i]
-                z = tighten(np.vstack([d.H, Gu]), np.concatenate([d.h, gu]), *z0)
+                if i not in rows:
+                    rows[i] = (np.vstack([d.H, Gu]), np.concatenate([d.h, gu]))
+                z = tighten(*rows[i], *z0)
                 if z is None:
                     continue
                 img = _image(d.A, d.B, d.f, *z)

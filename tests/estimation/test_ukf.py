@@ -70,6 +70,34 @@ def test_speed_estimate_during_a_2deg_move(theta: float, sign: float) -> None:
     assert not any(rec["rejected"])
 
 
+#: A known defect of the filter (measured, fix not adopted; see the issue-6 closing notes).
+SLIDING_LAG = (
+    "UKF: m_f's process noise spreads the sigma points of a sliding mean across M_C; those below "
+    "it fall into breakaway cells (switch at T/(2n), presliding damping until then), ~30 rad/s "
+    "slower at 145 rad/s, so omega-hat lags a fast move by 3-5 rad/s. Propagating every sigma "
+    "point with the mean's m_f removes the lag but moved the nominal creep outcomes "
+    "(stairs2_above_lh settled in 200 ms) and 108 -> 96 robust runs in spec"
+)
+
+
+@pytest.mark.xfail(strict=True, reason=SLIDING_LAG)
+@pytest.mark.parametrize(("theta", "u"), [(30.0, 1.75), (35.0, 1.3)])
+def test_no_speed_lag_while_sliding_fast(theta: float, u: float) -> None:
+    """A fast move at a constant voltage (50-150 rad/s, inside the model's speed box): once the
+    plate slides, omega-hat has no systematic lag (mean error within 1 rad/s over samples 5..;
+    the speed quantum of the angle is 7.7 rad/s)."""
+    plant = ThrottlePlant(P)
+    plant.reset_at_rest(theta)
+    sensor = AngleSensor.from_params(P)
+    f = ThrottleUKF(P, MODEL)
+    f.init(sensor.read(theta), 0.0)
+    rec = run(plant, f, sensor, [u] * 18)
+    w = np.abs(rec["w"][5:])
+    assert 50.0 <= w.min() and w.max() <= 150.0  # sliding fast, inside the model's box
+    assert not any(rec["rejected"])
+    assert abs(np.mean(rec["w_err"][5:])) <= 1.0
+
+
 def test_single_outlier_is_gated_at_rest() -> None:
     th = 35.0
     u = hold_voltage(P, th)

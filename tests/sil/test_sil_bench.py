@@ -13,7 +13,7 @@ from etcgen.config import ThrottleParams, load_params
 from etcgen.synthesis.artifact import ControllerArtifact
 from sil.bench import RunResult, make_controllers, run_bench, run_one, run_robust
 from sil.random_refs import random_reference
-from sil.scenarios import SCENARIOS, Scenario
+from sil.scenarios import BEYOND_PAPER, SCENARIOS, Scenario, select
 
 SMALL_STEP_DEG = 2.0 + 1e-9
 I_MAX_A, W_MAX = 2.0, 150.0  # the true plant's limits (paper Sec. II)
@@ -96,6 +96,36 @@ def test_references_at_the_travel_ends_are_held_by_the_law(
         for s in res.steps:
             assert s.ss_error_deg <= 0.155 and s.u_p2p_ss_V <= 0.010, s
         _check_limits(res)
+
+
+@pytest.fixture(scope="module")
+def beyond(default_artifact: ControllerArtifact, params: ThrottleParams) -> list[RunResult]:
+    return run_bench(select("beyond"), ["tom"], params, default_artifact)
+
+
+def test_beyond_paper_references_settle_within_the_bounds(beyond: list[RunResult]) -> None:
+    """References no issue names (sil/scenarios.py, BEYOND_PAPER: 50 deg steps, stop to stop,
+    0.1-0.2 deg steps through LH, single quanta): every step settles before its dwell ends,
+    within the accuracy bound and 0.2 deg of overshoot, and the current stays within 2 A."""
+    assert [r.scenario for r in beyond] == list(BEYOND_PAPER)
+    for res in beyond:
+        dwells = [seg[2] for seg in BEYOND_PAPER[res.scenario].segments]  # all holds
+        assert len(res.steps) == len(dwells), res.scenario
+        for s, dwell in zip(res.steps, dwells, strict=True):
+            # settled before the steady-state window (the last 100 ms of the dwell)
+            assert s.settling_s <= dwell - 0.1 and s.ss_error_deg <= 0.155, (res.scenario, s)
+            assert s.overshoot_deg <= 0.2, (res.scenario, s)
+        assert res.max_current_A <= I_MAX_A, res.scenario
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the DT speed limit holds at the sampling instants only: on 50 deg steps the "
+    "estimate's lag and the armature delay carry the plate to 151 rad/s (issue 6 notes)",
+)
+def test_beyond_paper_references_keep_the_speed_limit(beyond: list[RunResult]) -> None:
+    for res in beyond:
+        assert res.max_omega_rad_s <= W_MAX, (res.scenario, res.max_omega_rad_s)
 
 
 @pytest.fixture(scope="module")
