@@ -11,12 +11,14 @@ import dataclasses
 import hashlib
 import time
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+import etcgen
 from etcgen.codegen.emit import emit
 from etcgen.config import ThrottleParams
 from etcgen.synthesis.artifact import ControllerArtifact
@@ -60,12 +62,16 @@ class TomController:
 
 
 def _codegen_stamp() -> str:
-    """Hash of the code generator (templates and etcgen/codegen), so that cached sources are
-    emitted again when it changes."""
+    """Hash of the code that decides the emitted sources: the templates the emitter renders
+    (the ``etcgen.templates`` resources) and every module of the ``etcgen`` package (the code
+    generator and what it reads: the model, the filter, the control step), so that cached
+    sources are emitted again when any of it changes, wherever the package is installed from."""
     h = hashlib.sha256()
-    for d, pattern in ((ROOT / "templates", "*.j2"), (ROOT / "etcgen" / "codegen", "*.py")):
-        for f in sorted(d.glob(pattern)):
-            h.update(f.name.encode() + f.read_bytes())
+    templates = Path(str(resources.files("etcgen.templates")))
+    package = Path(etcgen.__file__).parent
+    for d, pattern in ((templates, "*.j2"), (package, "*.py")):
+        for f in sorted(d.rglob(pattern)):
+            h.update(str(f.relative_to(d)).encode() + f.read_bytes())
     return h.hexdigest()[:12]
 
 

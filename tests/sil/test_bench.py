@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import shutil
+from importlib import resources
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -103,3 +107,22 @@ def test_pid_survives_nan_measurement() -> None:
     assert c.step(float("nan"), 31.0) == u0
     assert c.step(30.0, float("inf")) == u0
     assert np.isfinite(c.step(30.0, 31.0))
+
+
+def test_cached_sources_follow_the_templates_the_emitter_reads(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The SIL source cache is keyed by the templates the emitter renders (the etcgen.templates
+    resources, wherever the package is installed from) and by the etcgen modules: a changed
+    template gives a new key, so stale sources are never compiled into the bench."""
+    import sil.bench as bench
+
+    real = Path(str(resources.files("etcgen.templates")))
+    copy = tmp_path / "templates"
+    shutil.copytree(real, copy)
+    monkeypatch.setattr(bench.resources, "files", lambda name: copy)
+    before = bench._codegen_stamp()
+    assert bench._codegen_stamp() == before  # deterministic
+    f = copy / "etc_ukf.c.j2"
+    f.write_text(f.read_text() + "\n/* changed */\n")
+    assert bench._codegen_stamp() != before
