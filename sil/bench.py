@@ -61,13 +61,15 @@ class TomController:
         return u
 
 
-def _codegen_stamp() -> str:
+def _codegen_stamp(templates: Path | None = None) -> str:
     """Hash of the code that decides the emitted sources: the templates the emitter renders
-    (the ``etcgen.templates`` resources) and every module of the ``etcgen`` package (the code
-    generator and what it reads: the model, the filter, the control step), so that cached
-    sources are emitted again when any of it changes, wherever the package is installed from."""
+    (``templates``; default the ``etcgen.templates`` resources) and every module of the
+    ``etcgen`` package (the code generator and what it reads: the model, the filter, the control
+    step), so that cached sources are emitted again when any of it changes, wherever the package
+    is installed from."""
     h = hashlib.sha256()
-    templates = Path(str(resources.files("etcgen.templates")))
+    if templates is None:
+        templates = Path(str(resources.files("etcgen.templates")))
     package = Path(etcgen.__file__).parent
     for d, pattern in ((templates, "*.j2"), (package, "*.py")):
         for f in sorted(d.rglob(pattern)):

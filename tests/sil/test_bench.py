@@ -109,20 +109,17 @@ def test_pid_survives_nan_measurement() -> None:
     assert np.isfinite(c.step(30.0, 31.0))
 
 
-def test_cached_sources_follow_the_templates_the_emitter_reads(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_cached_sources_follow_the_templates_the_emitter_reads(tmp_path: Path) -> None:
     """The SIL source cache is keyed by the templates the emitter renders (the etcgen.templates
     resources, wherever the package is installed from) and by the etcgen modules: a changed
     template gives a new key, so stale sources are never compiled into the bench."""
-    import sil.bench as bench
+    from sil.bench import _codegen_stamp
 
     real = Path(str(resources.files("etcgen.templates")))
     copy = tmp_path / "templates"
     shutil.copytree(real, copy)
-    monkeypatch.setattr(bench.resources, "files", lambda name: copy)
-    before = bench._codegen_stamp()
-    assert bench._codegen_stamp() == before  # deterministic
+    assert _codegen_stamp(copy) == _codegen_stamp()  # the default is the emitter's templates
+    before = _codegen_stamp(copy)
     f = copy / "etc_ukf.c.j2"
     f.write_text(f.read_text() + "\n/* changed */\n")
-    assert bench._codegen_stamp() != before
+    assert _codegen_stamp(copy) != before
