@@ -153,6 +153,8 @@ class Ukf:
     load_state: bool = _flag()
     p0_m_L_Nm: float = _num(0.0, 10.0, "N m", lo_open=True)
     q_m_L_Nm: float = _num(0.0, 10.0, "N m per sample", lo_open=True)
+    q_m_L_moving_Nm: float = _num(0.0, 10.0, "N m per sample, 0: none")
+    moving_omega_rad_s: float = _num(0.0, 1e4, "rad/s")
     model_error_deg: float = _num(0.0, 10.0, "deg")
     model_error_deg_per_rad_s: float = _num(0.0, 1.0, "deg per rad/s")
     gate_sigma: float = _num(1.0, 100.0, "standard deviations")

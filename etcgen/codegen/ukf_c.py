@@ -37,6 +37,8 @@ def ukf_sources(p: ThrottleParams, model: PWAModel | None = None) -> dict[str, s
         "gate": p.ukf.gate_sigma,
         "reacquire": p.ukf.gate_reacquire,
         "volt_per_mL": f.volt_per_Nm / p.design.m_f_scale,
+        "q_moving": f.q_moving,
+        "moving_omega": f.moving_omega,
         "jitter_rel": JITTER_REL,
     }
     out = model_sources(p, model)

@@ -15,7 +15,8 @@ One sample, in this order (the C API contract of the estimation issue):
    if it answers OUTSIDE with r_f farther than ``governor_deg`` from theta^, the law once more
    with the reference governed to that distance (:mod:`etcgen.control.governor`);
 6. fallback (:func:`etcgen.control.fallback.fallback_voltage`) when the law still answers OUTSIDE;
-7. load offset R_a m_L / (K_t K_ch) when the m_L state is on;
+7. load offset R_a m_L / (K_t K_ch) when the m_L state is on, limited so that the current of
+   eq. (8) at the estimated speed stays within ``limits.i_a_max_A`` (or the law's own current);
 8. saturation of the total to +-u_max and to the du limit around the previous total;
 9. UKF prediction with the applied voltage.
 """
@@ -91,10 +92,20 @@ class ControlStep:
         s = self.p.sensor
         return math.isfinite(x) and s.min_deg <= x <= s.max_deg
 
-    def _offset(self) -> float:
+    def _with_offset(self, u_law: float) -> float:
+        """u_law plus the load offset (eqs. 3, 8), limited so that the armature current of
+        eq. (8) at the estimated speed stays within ``limits.i_a_max_A``, or within the law's
+        own current where that is larger: an m_L that took up a model error in a fast move must
+        not drive the plant past its current."""
         if self.ukf.n < 4:
-            return 0.0
-        return float(self.ukf.x_si[3]) * self.ukf.volt_per_Nm  # eqs. (3), (8)
+            return u_law
+        m, w = self.p.motor, float(self.xbar[0])
+        i_law = abs(u_law * m.K_ch - m.K_v_V_s_per_rad * w) / m.R_a_ohm
+        i_cap = max(i_law, self.p.limits.i_a_max_A)
+        u_hi = (m.R_a_ohm * i_cap + m.K_v_V_s_per_rad * w) / m.K_ch
+        u_lo = (m.K_v_V_s_per_rad * w - m.R_a_ohm * i_cap) / m.K_ch
+        u = u_law + float(self.ukf.x_si[3]) * self.ukf.volt_per_Nm
+        return min(max(u, u_lo), u_hi)
 
     def _saturate(self, u: float) -> float:
         lim = self.p.limits
@@ -103,7 +114,7 @@ class ControlStep:
 
     def step(self, theta_meas_deg: float, ref_deg: float) -> StepResult:
         if not (self._valid(theta_meas_deg) and self._valid(ref_deg)):
-            u = self._apply(self.u_law + self._offset())
+            u = self._apply(self._with_offset(self.u_law))
             return StepResult(u, BAD_INPUT, self.xbar.copy(), False)
         r_f = self.prefilter.step(ref_deg)
         accepted = self.ukf.update(theta_meas_deg).accepted
@@ -121,7 +132,7 @@ class ControlStep:
             u_law = fallback_voltage(self.p, x[0], x[1], r_f, self.u_law)
         # the law's voltage stays within the limits by construction; the fallback's too
         self.u_law = min(max(u_law, -self.p.limits.u_max_V), self.p.limits.u_max_V)
-        u = self._apply(self.u_law + self._offset())
+        u = self._apply(self._with_offset(self.u_law))
         return StepResult(u, status, self.xbar.copy(), accepted, governed)
 
     def _governed(self, theta: float, r_f: float) -> tuple[float, int, bool]:

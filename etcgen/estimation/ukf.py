@@ -1,11 +1,12 @@
 """Unscented Kalman filter for the unmeasured throttle states (paper Sec. III-C, eqs. 17-18).
 
 State (SI at the API): [omega_m, theta, m_f] and, with ``ukf.load_state``, the load torque m_L
-(a random walk; it acts on the plate exactly like a voltage offset R_a m_L / (K_t K_ch), eq. 3
-with eq. 8, so F passes it to the DT PWA model as a shifted input). F is the DT PWA model, H picks
-theta. The measurement noise is the quantiser's q^2/12 plus the sensor noise. Internally the state
-is scaled (m_f and m_L by ``design.m_f_scale``, as in the synthesis) so that the covariance stays
-well conditioned in float32 as well.
+(a random walk, faster while the plate moves fast: ``q_m_L_moving_Nm``; it acts on the plate
+exactly like a voltage offset R_a m_L / (K_t K_ch), eq. 3 with eq. 8, so F passes it to the DT
+PWA model as a shifted input). F is the DT PWA model, H picks theta. The measurement noise is
+the quantiser's q^2/12 plus the sensor noise. Internally the state is scaled (m_f and m_L by
+``design.m_f_scale``, as in the synthesis) so that the covariance stays well conditioned in
+float32 as well.
 
 Robustness:
 - innovation gating: the normalised innovation nu / sqrt(S) is compared with ``gate_sigma``; S
@@ -63,6 +64,9 @@ class ThrottleUKF:
         self.wc[0] = lam / self._c + (1.0 - u.alpha**2 + u.beta)
         q_std = np.array([u.q_omega_rad_s, u.q_theta_deg, u.q_m_f_Nm, u.q_m_L_Nm])[: self.n]
         self.Q = np.diag((q_std * self.scale) ** 2)
+        #: extra m_L variance per sample while |omega-hat| > moving_omega (0 without the m_L state)
+        self.q_moving = (u.q_m_L_moving_Nm * s) ** 2 if self.n == 4 else 0.0
+        self.moving_omega = u.moving_omega_rad_s
         p0_std = np.array([u.p0_omega_rad_s, params.sensor.quantum_deg, u.p0_m_f_Nm, u.p0_m_L_Nm])[
             : self.n
         ]
@@ -127,12 +131,24 @@ class ThrottleUKF:
     # ---- filter steps -----------------------------------------------------------------------
     def predict(self, u: float) -> None:
         """Time update with the voltage applied over the coming sample."""
+        Q = self._process_noise()
         Z = self._f(self._sigma_points(), u)
         z = self.wm @ Z
         D = Z - z
         self.z = z
-        self.P = _sym(D.T @ (self.wc[:, None] * D) + self.Q)
+        self.P = _sym(D.T @ (self.wc[:, None] * D) + Q)
         self.u_prev = u
+
+    def _process_noise(self) -> Array:
+        """Q, with the m_L random walk widened by ``q_m_L_moving_Nm`` while the estimated speed
+        (before this prediction) exceeds ``moving_omega_rad_s``: a long fast move is where an
+        inertia or torque constant off the model shows as a torque error, and m_L then takes it
+        up within a sample or two instead of letting the law brake late on the nominal model."""
+        if self.q_moving <= 0.0 or not abs(float(self.z[0])) > self.moving_omega:
+            return self.Q
+        Q = self.Q.copy()
+        Q[3, 3] += self.q_moving
+        return Q
 
     def update(self, theta_meas_deg: float) -> UpdateResult:
         """Measurement update with one quantised angle (eq. 18: H = theta plus noise).

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from etcgen.codegen.emit import emit
-from etcgen.config import load_params
+from etcgen.config import ThrottleParams, load_params
 from etcgen.control.step import StepController, artifact_step
 from etcgen.synthesis.artifact import ControllerArtifact
 from sil.cstep import CStep
@@ -26,6 +26,16 @@ from sil.scenarios import SCENARIOS
 
 #: The shipped parameters (the default artifact is synthesised from their synthesis sections).
 P = load_params()
+#: ... with the UKF's m_L state on (the robustness runs), replayed from a plant with a weaker
+#: motor (J +20 %, K_t = K_v -20 %), so that m_L moves in fast moves and its offset meets the
+#: current limit
+P_LOAD = P.replace("ukf", load_state=True)
+WEAK_PLANT = P.replace(
+    "motor",
+    J_kg_m2=1.2 * P.motor.J_kg_m2,
+    K_t_Nm_per_A=0.8 * P.motor.K_t_Nm_per_A,
+    K_v_V_s_per_rad=0.8 * P.motor.K_v_V_s_per_rad,
+)
 TOL_THETA_DEG, TOL_OMEGA, TOL_U = 1e-3, 1e-2, 1e-3
 SETTLE_STEPS = 10  # 50 ms after a discontinuity event
 MAX_EVENT_SHARE = 0.02
@@ -38,6 +48,15 @@ def src_dir(default_artifact: ControllerArtifact, tmp_path_factory: pytest.TempP
     return d
 
 
+@pytest.fixture(scope="module")
+def src_dir_load(
+    default_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    d = tmp_path_factory.mktemp("etc_step_load")
+    emit(default_artifact, d, params=P_LOAD)
+    return d
+
+
 def _c_step(art: ControllerArtifact, d: Path) -> CStep:
     return CStep(d, float(art.meta["params"]["design"]["m_f_scale"]))
 
@@ -46,17 +65,38 @@ def _c_step(art: ControllerArtifact, d: Path) -> CStep:
 def test_c_step_equals_python_on_replay(
     default_artifact: ControllerArtifact, src_dir: Path, scenario: str
 ) -> None:
-    rec = run(
-        StepController(artifact_step(default_artifact, params=P)),
-        SCENARIOS[scenario],
-        artifact_step(default_artifact, params=P).p,
-    )
-    py, c = artifact_step(default_artifact, params=P), _c_step(default_artifact, src_dir)
+    _replay(default_artifact, src_dir, scenario, P, P)
+
+
+def test_c_step_with_the_load_state_equals_python_on_replay(
+    default_artifact: ControllerArtifact, src_dir_load: Path
+) -> None:
+    """The m_L state, its faster walk in fast moves and the current limit of its offset."""
+    limited = _replay(default_artifact, src_dir_load, "stairs15", P_LOAD, WEAK_PLANT)
+    assert limited > 0  # the replay reaches the offset's current limit
+
+
+def _replay(
+    art: ControllerArtifact, d: Path, scenario: str, p: ThrottleParams, plant: ThrottleParams
+) -> int:
+    """Replay a closed-loop run of the Python step on ``plant`` through both steps; returns the
+    samples at which the load offset was cut to the current limit."""
+    rec = run(StepController(artifact_step(art, params=p)), SCENARIOS[scenario], p, plant)
+    py, c = artifact_step(art, params=p), _c_step(art, d)
     py.init(float(rec.theta_meas[0]))
     c.init(float(rec.theta_meas[0]))
-    events, since_event, worst = 0, SETTLE_STEPS + 1, np.zeros(3)
+    events, since_event, worst, limited = 0, SETTLE_STEPS + 1, np.zeros(3), 0
     for k in range(len(rec.r)):
         res = py.step(float(rec.theta_meas[k]), float(rec.r[k]))
+        if py.ukf.n == 4:  # eq. (8) at omega^: the offset never adds current beyond the limit
+            w = float(res.xbar[0])
+            i_law, i_cap = (
+                _current(p, py.u_law, w),
+                max(p.limits.i_a_max_A, _current(p, py.u_law, w)),
+            )
+            offset = float(py.ukf.x_si[3]) * py.ukf.volt_per_Nm
+            limited += _current(p, py.u_law + offset, w) > i_cap + 1e-9
+            assert _current(p, res.u_volt, w) <= i_cap + 1e-9, (k, res.u_volt, i_law)
         u_c = c.step(float(rec.theta_meas[k]), float(rec.r[k]))
         branch_differs = (
             py.law.region != c.region  # type: ignore[attr-defined]
@@ -75,6 +115,13 @@ def test_c_step_equals_python_on_replay(
         assert abs(res.u_volt - u_c) <= TOL_U, (k, res.u_volt, u_c)
     assert events <= MAX_EVENT_SHARE * len(rec.r), events
     print(f"{scenario}: {len(rec.r)} steps, {events} events, worst dtheta/domega/du {worst}")
+    return limited
+
+
+def _current(p: ThrottleParams, u: float, omega: float) -> float:
+    """|i_a| of eq. (8) at the voltage u and the speed omega."""
+    m = p.motor
+    return abs(m.K_ch * u - m.K_v_V_s_per_rad * omega) / m.R_a_ohm
 
 
 def _limits_ok(art: ControllerArtifact, u: float, u_before: float) -> bool:

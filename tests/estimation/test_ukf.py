@@ -153,6 +153,27 @@ def test_load_torque_state_converges() -> None:
     assert f.x_si[3] == pytest.approx(m_L, abs=0.5 * m_L)
 
 
+@pytest.mark.parametrize("omega", [0.0, 40.0, -80.0, 140.0])
+def test_load_walk_widens_only_in_fast_moves(omega: float) -> None:
+    """m_L's random walk gets ``q_m_L_moving_Nm`` more (in variance) where the estimated speed
+    before the prediction exceeds ``moving_omega_rad_s``, and nothing else changes."""
+    on = P.replace("ukf", load_state=True)
+    off = on.replace("ukf", q_m_L_moving_Nm=0.0)
+    assert on.ukf.q_m_L_moving_Nm > 0.0
+    filters = [ThrottleUKF(p, MODEL) for p in (on, off)]
+    for f in filters:
+        f.init(40.0, 1.0)
+        f.z[0] = omega
+        f.predict(1.0)
+    extra = filters[0].P - filters[1].P
+    fast = abs(omega) > on.ukf.moving_omega_rad_s
+    want = (on.ukf.q_m_L_moving_Nm * on.design.m_f_scale) ** 2 if fast else 0.0
+    assert extra[3, 3] == pytest.approx(want, rel=1e-12, abs=1e-12)
+    extra[3, 3] = 0.0
+    assert np.all(extra == 0.0)
+    assert np.array_equal(filters[0].z, filters[1].z)
+
+
 def test_covariance_failure_path_resets_to_p0() -> None:
     f = ThrottleUKF(P, MODEL)
     f.init(30.0, hold_voltage(P, 30.0))

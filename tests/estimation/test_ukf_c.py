@@ -56,13 +56,19 @@ def test_c_ukf_matches_python_on_replay(load_state: bool, tmp_path: Path) -> Non
     ref.init(meas[0], u0)
     c = ffi.new("etc_ukf_t *")
     lib.etc_ukf_init(c, meas[0], u0)
+    fast = 0
     for y, u in zip(meas, us, strict=True):
         assert bool(lib.etc_ukf_update(c, y)) == ref.update(y).accepted
         z = np.array(list(c.z)) / ref.scale
         assert abs(z[1] - ref.x_si[1]) <= 1e-3  # deg
         assert abs(z[0] - ref.x_si[0]) <= 1e-2  # rad/s
+        if load_state:  # m_L and its variance, also where the walk widens in fast moves
+            assert abs(z[3] - ref.x_si[3]) <= 1e-6  # N m
+            assert c.P[15] == pytest.approx(ref.P[3, 3], rel=1e-3)
+            fast += abs(ref.x_si[0]) > p.ukf.moving_omega_rad_s
         ref.predict(u)
         lib.etc_ukf_predict(c, u)
+    assert fast > 10 or not load_state
 
 
 def test_c_ukf_covariance_failure_path(tmp_path: Path) -> None:
