@@ -7,9 +7,16 @@ sampling and armature. With a PID u = K_P e + K_I int e - K_D dtheta/dt the clos
 characteristic polynomial is
   a4 s^4 + a3 s^3 + a2 s^2 + a1 s + a0,  a4 = T_m T_sigma, a3 = T_m + T_sigma,
   a2 = 1 + K_g K_D, a1 = K_g K_P, a0 = K_g K_I,
-and the damping optimum sets every characteristic ratio D_i = a_i^2 / (a_{i-1} a_{i+1}) to 1/2:
-  a2 = a3^2 / (2 a4), a1 = a2^2 / (2 a3), a0 = a1^2 / (2 a2).
-Friction compensation: 0.7 M_C R_a / (K_t K_ch) sign(e) outside a dead zone of 1.5 quanta;
+and the damping optimum sets the characteristic ratios D_i = a_i a_{i-2} / a_{i-1}^2:
+  a2 = D_4 a3^2 / a4, a1 = a2^2 / (2 a3), a0 = a1^2 / (2 a2)   (D_3 = D_2 = 1/2).
+The plant fixes a3 and a4, so D_4 alone sets the derivative gain. D_4 = 0.4 instead of the
+textbook 1/2: K_D acts on the 0.11-degree quantised angle, where each quantum step is a
+22 deg/s derivative spike; with D_4 = 1/2 the SIL (nominal plant) overshot 0.118 deg on the 2 deg
+squares, 0.109 deg on the 2 deg stairs and up to 0.127 deg on the random references' <= 2 deg
+steps; with 0.4 (and the friction share below) 0.078, 0.064 and at most 0.092 deg, settling in 70
+and 55 ms. The linear closed loop is then slower (T_e = a1/a0 24.7 instead of 19.8 ms) with the
+same 6-7 % linear overshoot; lower D_4 (0.35) settled some random <= 2 deg steps only after 135 ms.
+Friction compensation: 0.5 M_C R_a / (K_t K_ch) sign(e) outside a dead zone of 1.5 quanta;
 limp-home compensation: the spring preload, sign(theta - theta_LH); spring slope feedforward.
 Limits, through eq. (8) with omega from the filtered derivative: the design current, and the
 design speed by a first-order speed loop: u is capped at the voltage whose current
@@ -27,7 +34,11 @@ from etcgen.config import ThrottleParams
 from sil.cbuild import ROOT, build_shared, load
 
 PID_DIR = ROOT / "firmware" / "pid"
-FRICTION_COMP_SHARE = 0.7  # of M_C: full compensation overshoots (measured 0.16 vs 0.12 deg)
+#: of M_C: the integrator supplies the rest. Full compensation overshot (0.16 against 0.12 deg
+#: with 0.7 and D_4 = 1/2); with D_4 = 0.4, 0.7 settled the 2 deg squares in 120 ms, 0.5 in 70 ms
+FRICTION_COMP_SHARE = 0.5
+#: a4 a2 / a3^2, the characteristic ratio that sets K_D (see the module docstring)
+D4_RATIO = 0.4
 SPEED_LOOP_T = 0.01  # s, T_w of the speed limiter (two samples: the derivative lags ~1.5 T)
 DEAD_ZONE_QUANTA = 1.5  # friction compensation and integrator dead zone, in quanta
 SETPOINT_WEIGHT = 0.0  # u_P = K_P (b r - theta): b = 0 is I-PD, no overshoot from the PID zeros
@@ -46,9 +57,9 @@ def damping_optimum(p: ThrottleParams) -> PidGains:
     K_g = m.K_ch / m.K_v_V_s_per_rad * p.deg_per_motor_rad
     T_sig = p.T / 2.0 + p.T_a
     a4, a3 = p.T_m * T_sig, p.T_m + T_sig
-    a2 = a3**2 / (2.0 * a4)
-    a1 = a2**2 / (2.0 * a3)
-    a0 = a1**2 / (2.0 * a2)
+    a2 = D4_RATIO * a3**2 / a4  # D_4
+    a1 = a2**2 / (2.0 * a3)  # D_3 = 1/2
+    a0 = a1**2 / (2.0 * a2)  # D_2 = 1/2
     return PidGains(kp=a1 / K_g, ki=a0 / K_g, kd=(a2 - 1.0) / K_g, T_e=a1 / a0)
 
 

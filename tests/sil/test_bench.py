@@ -12,7 +12,7 @@ import pytest
 from etcgen.config import load_params
 from sil.harness import Record, run
 from sil.metrics import step_metrics
-from sil.pid import PidController, damping_optimum
+from sil.pid import D4_RATIO, PidController, damping_optimum
 from sil.scenarios import LEAD_S, SCENARIOS, select
 
 P = load_params()
@@ -75,17 +75,19 @@ def test_damping_optimum_ratios() -> None:
     K_g = m.K_ch / m.K_v_V_s_per_rad * P.deg_per_motor_rad
     T_s = P.T / 2 + P.T_a
     a = [K_g * g.ki, K_g * g.kp, 1 + K_g * g.kd, P.T_m + T_s, P.T_m * T_s]
-    for i in (2, 3, 4):  # characteristic ratios D_i = a_i a_{i-2} / a_{i-1}^2
-        assert a[i] * a[i - 2] / a[i - 1] ** 2 == pytest.approx(0.5)
+    ratios = [a[i] * a[i - 2] / a[i - 1] ** 2 for i in (2, 3, 4)]  # D_i = a_i a_{i-2} / a_{i-1}^2
+    assert ratios == pytest.approx([0.5, 0.5, D4_RATIO])
 
 
 def test_pid_baseline_on_the_2deg_square() -> None:
-    """The baseline meets the paper's figures for it on 2 deg steps: settling <= 80 ms and
-    steady-state voltage activity <= 0.25 V peak-to-peak, within the current limit."""
+    """The baseline meets the paper's figures for it on 2 deg steps: settling <= 80 ms,
+    overshoot <= 0.1 deg and steady-state voltage activity <= 0.25 V peak-to-peak, within the
+    current limit."""
     rec = run(PidController(P), SCENARIOS["square2_below_lh"], P)
     ms = step_metrics(rec)
     assert len(ms) == 6
     assert max(m.settling_s for m in ms) <= 0.080
+    assert max(m.overshoot_deg for m in ms) <= 0.1
     assert max(m.u_p2p_ss_V for m in ms) <= 0.25
     assert max(m.ss_error_deg for m in ms) <= 0.155
     assert rec.max_abs_current.max() <= P.limits.i_a_max_A
