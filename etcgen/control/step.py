@@ -16,7 +16,7 @@ One sample, in this order (the C API contract of the estimation issue):
    with the reference governed to that distance (:mod:`etcgen.control.governor`);
 6. fallback (:func:`etcgen.control.fallback.fallback_voltage`) when the law still answers OUTSIDE;
 7. load offset R_a m_L / (K_t K_ch) when the m_L state is on, limited so that the current of
-   eq. (8) at the estimated speed stays within ``limits.i_a_max_A`` (or the law's own current);
+   eq. (8) at the law's last speed input stays within ``limits.i_a_max_A`` (or the law's own);
 8. saturation of the total to +-u_max and to the du limit around the previous total;
 9. UKF prediction with the applied voltage.
 """
@@ -87,6 +87,7 @@ class ControlStep:
         self.ukf.init(theta_meas_deg, 0.0)
         self.prefilter.reset(theta_meas_deg)
         self.u_law = self.u_total = 0.0
+        self.xbar = np.zeros(5)  # as etc_init: the offset limit reads xbar[0] on bad input
 
     def _valid(self, x: float) -> bool:
         s = self.p.sensor
@@ -94,9 +95,10 @@ class ControlStep:
 
     def _with_offset(self, u_law: float) -> float:
         """u_law plus the load offset (eqs. 3, 8), limited so that the armature current of
-        eq. (8) at the estimated speed stays within ``limits.i_a_max_A``, or within the law's
-        own current where that is larger: an m_L that took up a model error in a fast move must
-        not drive the plant past its current."""
+        eq. (8) at the law's last speed input (omega-hat clamped to its box, xbar[0]; kept on
+        bad input) stays within ``limits.i_a_max_A``, or within the law's own current where that
+        is larger: an m_L that took up a model error in a fast move must not drive the plant
+        past its current."""
         if self.ukf.n < 4:
             return u_law
         m, w = self.p.motor, float(self.xbar[0])

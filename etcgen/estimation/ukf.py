@@ -64,7 +64,8 @@ class ThrottleUKF:
         self.wc[0] = lam / self._c + (1.0 - u.alpha**2 + u.beta)
         q_std = np.array([u.q_omega_rad_s, u.q_theta_deg, u.q_m_f_Nm, u.q_m_L_Nm])[: self.n]
         self.Q = np.diag((q_std * self.scale) ** 2)
-        #: extra m_L variance per sample while |omega-hat| > moving_omega (0 without the m_L state)
+        #: extra m_L variance per sample (internal units: (q_m_L_moving_Nm m_f_scale)^2) while
+        #: |omega-hat| > moving_omega; 0 without the m_L state
         self.q_moving = (u.q_m_L_moving_Nm * s) ** 2 if self.n == 4 else 0.0
         self.moving_omega = u.moving_omega_rad_s
         p0_std = np.array([u.p0_omega_rad_s, params.sensor.quantum_deg, u.p0_m_f_Nm, u.p0_m_L_Nm])[

@@ -2,8 +2,8 @@
  * paper's reference [3]): PID tuned by the damping optimum on the linearised plant, with a
  * setpoint weight on P and D on the measurement (fewer controller zeros: less overshoot), the
  * current limited through eq. (8), the speed limited by a first-order speed loop, friction
- * compensation M_C sign(e) with a dead zone, limp-home compensation (the spring preload jump,
- * sign of theta - theta_LH) and spring slope feedforward. Static memory, C99, no floats beyond
+ * compensation (a share of M_C, sil/pid.py) times sign(e) with a dead zone, limp-home
+ * compensation (the spring preload jump, sign of theta - theta_LH) and spring slope feedforward. Static memory, C99, no floats beyond
  * float32. All angles in degrees, voltages in volts, times in seconds. */
 #ifndef ETC_PID_H
 #define ETC_PID_H

@@ -18,7 +18,7 @@ import pytest
 
 from etcgen.codegen.emit import emit
 from etcgen.config import ThrottleParams, load_params
-from etcgen.control.step import StepController, artifact_step
+from etcgen.control.step import ControlStep, StepController, artifact_step
 from etcgen.synthesis.artifact import ControllerArtifact
 from sil.cstep import CStep
 from sil.harness import run
@@ -71,33 +71,37 @@ def test_c_step_equals_python_on_replay(
 def test_c_step_with_the_load_state_equals_python_on_replay(
     default_artifact: ControllerArtifact, src_dir_load: Path
 ) -> None:
-    """The m_L state, its faster walk in fast moves and the current limit of its offset."""
-    limited = _replay(default_artifact, src_dir_load, "stairs15", P_LOAD, WEAK_PLANT)
-    assert limited > 0  # the replay reaches the offset's current limit
+    """The m_L state with its faster walk in fast moves, and the current limit of its offset
+    (also on a bad measurement, where the law is skipped), compared where they act."""
+    seen = _replay(default_artifact, src_dir_load, "stairs15", P_LOAD, WEAK_PLANT, bad_at=(75,))
+    assert seen["fast"] > 10  # compared samples with |omega^| above ukf.moving_omega_rad_s
+    assert seen["limited"] > 0  # ... and with the offset cut to the current limit
 
 
 def _replay(
-    art: ControllerArtifact, d: Path, scenario: str, p: ThrottleParams, plant: ThrottleParams
-) -> int:
-    """Replay a closed-loop run of the Python step on ``plant`` through both steps; returns the
-    samples at which the load offset was cut to the current limit."""
+    art: ControllerArtifact,
+    d: Path,
+    scenario: str,
+    p: ThrottleParams,
+    plant: ThrottleParams,
+    bad_at: tuple[int, ...] = (),
+) -> dict[str, int]:
+    """Replay a closed-loop run of the Python step on ``plant`` through both steps (a NaN
+    reading at the samples ``bad_at``); returns how many compared samples were fast moves and
+    how many had the load offset cut to the current limit."""
     rec = run(StepController(artifact_step(art, params=p)), SCENARIOS[scenario], p, plant)
+    meas = rec.theta_meas.copy()
+    meas[list(bad_at)] = np.nan
     py, c = artifact_step(art, params=p), _c_step(art, d)
-    py.init(float(rec.theta_meas[0]))
-    c.init(float(rec.theta_meas[0]))
-    events, since_event, worst, limited = 0, SETTLE_STEPS + 1, np.zeros(3), 0
+    py.init(float(meas[0]))
+    c.init(float(meas[0]))
+    events, since_event, worst = 0, SETTLE_STEPS + 1, np.zeros(3)
+    seen = {"fast": 0, "limited": 0}
     for k in range(len(rec.r)):
-        res = py.step(float(rec.theta_meas[k]), float(rec.r[k]))
-        if py.ukf.n == 4:  # eq. (8) at omega^: the offset never adds current beyond the limit
-            w = float(res.xbar[0])
-            i_law, i_cap = (
-                _current(p, py.u_law, w),
-                max(p.limits.i_a_max_A, _current(p, py.u_law, w)),
-            )
-            offset = float(py.ukf.x_si[3]) * py.ukf.volt_per_Nm
-            limited += _current(p, py.u_law + offset, w) > i_cap + 1e-9
-            assert _current(p, res.u_volt, w) <= i_cap + 1e-9, (k, res.u_volt, i_law)
-        u_c = c.step(float(rec.theta_meas[k]), float(rec.r[k]))
+        u_before = py.u_total
+        res = py.step(float(meas[k]), float(rec.r[k]))
+        limited = py.ukf.n == 4 and _check_offset_limit(py, res.xbar, res.u_volt, u_before, p)
+        u_c = c.step(float(meas[k]), float(rec.r[k]))
         branch_differs = (
             py.law.region != c.region  # type: ignore[attr-defined]
             or res.status != c.status
@@ -113,9 +117,28 @@ def _replay(
         worst = np.maximum(worst, [d_theta, d_omega, abs(res.u_volt - u_c)])
         assert d_theta <= TOL_THETA_DEG and d_omega <= TOL_OMEGA, (k, d_theta, d_omega)
         assert abs(res.u_volt - u_c) <= TOL_U, (k, res.u_volt, u_c)
+        seen["fast"] += abs(float(res.xbar[0])) > p.ukf.moving_omega_rad_s
+        seen["limited"] += limited
     assert events <= MAX_EVENT_SHARE * len(rec.r), events
     print(f"{scenario}: {len(rec.r)} steps, {events} events, worst dtheta/domega/du {worst}")
-    return limited
+    return seen
+
+
+def _check_offset_limit(
+    py: ControlStep, xbar: np.ndarray, u: float, u_before: float, p: ThrottleParams
+) -> bool:
+    """The applied voltage is u_law plus the load offset, clipped to the voltages whose current
+    (eq. 8 at the law's speed input) is within max(i_a,max, the law's own current), wherever
+    the step's u and du saturation does not bind; returns whether the clip cut the offset."""
+    m, w = p.motor, float(xbar[0])
+    i_cap = max(p.limits.i_a_max_A, _current(p, py.u_law, w))
+    lo = (m.K_v_V_s_per_rad * w - m.R_a_ohm * i_cap) / m.K_ch
+    hi = (m.K_v_V_s_per_rad * w + m.R_a_ohm * i_cap) / m.K_ch
+    want = py.u_law + float(py.ukf.x_si[3]) * py.ukf.volt_per_Nm
+    lim = p.limits
+    if abs(u) < lim.u_max_V and abs(u - u_before) < lim.du_max_V:
+        assert u == pytest.approx(min(max(want, lo), hi), abs=1e-12), (u, want, lo, hi)
+    return not lo <= want <= hi
 
 
 def _current(p: ThrottleParams, u: float, omega: float) -> float:

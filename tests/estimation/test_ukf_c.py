@@ -62,13 +62,16 @@ def test_c_ukf_matches_python_on_replay(load_state: bool, tmp_path: Path) -> Non
         z = np.array(list(c.z)) / ref.scale
         assert abs(z[1] - ref.x_si[1]) <= 1e-3  # deg
         assert abs(z[0] - ref.x_si[0]) <= 1e-2  # rad/s
-        if load_state:  # m_L and its variance, also where the walk widens in fast moves
-            assert abs(z[3] - ref.x_si[3]) <= 1e-6  # N m
-            assert c.P[15] == pytest.approx(ref.P[3, 3], rel=1e-3)
-            fast += abs(ref.x_si[0]) > p.ukf.moving_omega_rad_s
+        w_before = abs(float(ref.x_si[0]))  # the speed that decides the walk of this prediction
         ref.predict(u)
         lib.etc_ukf_predict(c, u)
-    assert fast > 10 or not load_state
+        if load_state:  # m_L and its variance, also where the walk widens in fast moves
+            assert abs(c.z[3] / ref.scale[3] - ref.x_si[3]) <= 1e-6  # N m
+            if abs(w_before - p.ukf.moving_omega_rad_s) > 0.1:  # float32 decides it alike
+                assert c.P[15] == pytest.approx(ref.P[3, 3], rel=1e-3)
+            fast += w_before > p.ukf.moving_omega_rad_s
+    if load_state:
+        assert fast > 10
 
 
 def test_c_ukf_covariance_failure_path(tmp_path: Path) -> None:
