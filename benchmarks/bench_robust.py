@@ -5,6 +5,7 @@ controllers (the time-optimal one with the m_L state on). CI runs N = 3 in
 tests/sil/test_sil_bench.py; the issue's figure is N = 50.
 
 Run:  python benchmarks/bench_robust.py [--draws 50] [--seed 0] [--json FILE] [--config F]
+      python benchmarks/bench_robust.py --corners   # the 16 corners of the motor box instead
 
 Prints per controller the worst settling, overshoot, current and speed excess over the limits
 (2 A, 150 rad/s) and the fallback samples, then the draws behind the worst settling and
@@ -23,6 +24,7 @@ from typing import Any
 from etcgen.config import load_params
 from etcgen.synthesis.controller import cached_synthesis
 from sil.bench import run_robust
+from sil.robust import N_CORNERS, describe_corner
 
 SETTLE_MS, OVERSHOOT_DEG = 100.0, 0.2  # Sec. II-A demand 1; the issue's overshoot bound
 SMALL_STEP_DEG = 2.0  # the small-step class of the per-step breakdown
@@ -41,19 +43,46 @@ def step_breakdown(rows: list[dict[str, Any]], controller: str) -> str:
     return "; ".join(out)
 
 
+def corner_table(rows: list[dict[str, Any]]) -> str:
+    """Per corner and controller, over the scenarios: the worst settling (ms) / overshoot (deg)
+    / peak |i_a| (A) / peak |omega_m| (rad/s)."""
+    lines = [f"{'corner':<12} {'tom ms / deg / A / rad/s':>29} {'pid':>29}"]
+    for i in range(N_CORNERS):
+        cells = []
+        for name in ("tom", "pid"):
+            mine = [r for r in rows if r["draw"] == i and r["controller"] == name]
+            if not mine:
+                break
+            w_s = max(r["worst_settling_ms"] for r in mine)
+            w_o = max(r["worst_overshoot_deg"] for r in mine)
+            w_i = max(r["max_current_A"] for r in mine)
+            w_w = max(r["max_omega_rad_s"] for r in mine)
+            cells.append(f"{w_s:>4.0f} / {w_o:.3f} / {w_i:.2f} / {w_w:5.1f}")
+        if cells:
+            lines.append(f"{describe_corner(i):<12} " + " ".join(f"{c:>29}" for c in cells))
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--draws", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", metavar="FILE", default=None)
     ap.add_argument("--config", metavar="FILE", default=None, help="parameter file (default)")
+    ap.add_argument(
+        "--corners",
+        action="store_true",
+        help=f"the {N_CORNERS} corners of the J, K, R_a, M_C box (+-20 %%) instead of draws",
+    )
     args = ap.parse_args()
     p = load_params(args.config)
     art = cached_synthesis(p)[0]
     t0 = time.perf_counter()
-    rob = run_robust(args.draws, ["tom", "pid"], p, art, seed0=args.seed)
+    n = N_CORNERS if args.corners else args.draws
+    rob = run_robust(n, ["tom", "pid"], p, art, seed0=args.seed, corners=args.corners)
     secs = time.perf_counter() - t0
-    print(f"{args.draws} draws x 3 scenarios x 2 controllers in {secs:.0f} s")
+    kind = "corner plants" if args.corners else "draws"
+    print(f"{n} {kind} x 3 scenarios x 2 controllers in {secs:.0f} s")
     for name, w in rob["worst"].items():
         rows = [r for r in rob["rows"] if r["controller"] == name]
         ok = sum(
@@ -72,6 +101,8 @@ def main() -> None:
         )
     for name in rob["worst"]:
         print(f"{name} per step: {step_breakdown(rob['rows'], name)}")
+    if args.corners:
+        print(corner_table(rob["rows"]))
     if args.json:
         Path(args.json).write_text(json.dumps(rob, indent=1) + "\n")
 

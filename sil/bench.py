@@ -287,17 +287,20 @@ def run_robust(
     params: ThrottleParams,
     art: ControllerArtifact | None,
     seed0: int = 0,
+    corners: bool = False,
 ) -> dict[str, Any]:
     """N seeded plant draws (``sil.robust``) with a +-20 % M_C load step each, on
-    ROBUST_SCENARIOS; the time-optimal controller runs with the m_L state on. Returns the worst
-    figures per controller and the per-draw rows."""
-    from sil.robust import draw_load, draw_plant
+    ROBUST_SCENARIOS; the time-optimal controller runs with the m_L state on. With ``corners``
+    the plants are the first N of the 16 corners of the motor box (``sil.robust.corner_plant``)
+    instead of draws, the load steps drawn as for the draws. Returns the worst figures per
+    controller and the per-plant rows."""
+    from sil.robust import corner_plant, draw_load, draw_plant
     from sil.scenarios import SCENARIOS
 
     ctrl = robust_controllers(controllers, art, params)
     rows: list[dict[str, Any]] = []
     for i in range(n):
-        plant = draw_plant(params, seed0 + i)
+        plant = corner_plant(params, i) if corners else draw_plant(params, seed0 + i)
         m_L = draw_load(params, seed0 + i)
         for sc_name in ROBUST_SCENARIOS:
             sc = SCENARIOS[sc_name]

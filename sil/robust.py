@@ -46,6 +46,43 @@ def draw_plant(p: ThrottleParams, seed: int, max_tries: int = 100) -> ThrottlePa
     raise RuntimeError(f"no admissible plant in {max_tries} draws (seed {seed})")
 
 
+#: The corners of the draw box on (J, K_t = K_v, R_a, M_C): 16 plants, bit b of the index set
+#: for +REL_MOTOR on factor b. The uniform draws seldom come near them.
+N_CORNERS = 16
+
+
+def corner_plant(p: ThrottleParams, index: int) -> ThrottleParams:
+    """Corner ``index`` (0 .. N_CORNERS - 1) of the motor box, the spring as designed, except
+    that where M_C at its corner would reach the spring's preload (so that the spring could
+    not return the plate to limp-home: such draws are redrawn) both preloads take their
+    +REL_SPRING edge."""
+    if not 0 <= index < N_CORNERS:
+        raise ValueError(f"corner index {index}: allowed range [0, {N_CORNERS - 1}]")
+    f = [1 + REL_MOTOR if (index >> b) & 1 else 1 - REL_MOTOR for b in range(4)]
+    m, sp = p.motor, p.spring
+    M_C = p.friction.M_C_Nm * f[3]
+    q = p
+    if min(sp.above_preload_Nm, sp.below_preload_Nm) <= M_C:  # the spring first: each replace
+        q = q.replace(  # is validated, and the preload must exceed M_C
+            "spring",
+            above_preload_Nm=sp.above_preload_Nm * (1 + REL_SPRING),
+            below_preload_Nm=sp.below_preload_Nm * (1 + REL_SPRING),
+        )
+    q = q.replace(
+        "motor",
+        J_kg_m2=m.J_kg_m2 * f[0],
+        K_t_Nm_per_A=m.K_t_Nm_per_A * f[1],
+        K_v_V_s_per_rad=m.K_v_V_s_per_rad * f[1],
+        R_a_ohm=m.R_a_ohm * f[2],
+    )
+    return q.replace("friction", M_C_Nm=M_C)
+
+
+def describe_corner(index: int) -> str:
+    """'J+ K- R+ M-' style label of a corner."""
+    return " ".join(f"{n}{'+' if (index >> b) & 1 else '-'}" for b, n in enumerate("JKRM"))
+
+
 def draw_load(p: ThrottleParams, seed: int) -> float:
     """A load torque of +-LOAD_SHARE M_C (sign drawn)."""
     rng = np.random.default_rng(seed + 10_000)

@@ -76,7 +76,9 @@ SLIDING_LAG = (
     "it fall into breakaway cells (switch at T/(2n), presliding damping until then), ~30 rad/s "
     "slower at 145 rad/s, so omega-hat lags a fast move by 3-5 rad/s. Propagating every sigma "
     "point with the mean's m_f removes the lag but moved the nominal creep outcomes "
-    "(stairs2_above_lh settled in 200 ms) and 108 -> 96 robust runs in spec"
+    "(stairs2_above_lh settled in 200 ms) and 108 -> 96 robust runs in spec; doing so only "
+    "above 60 rad/s left the <= 2 deg steps as they were and brought step50 to 147 rad/s, but "
+    "the end games of the -15 deg stair and of a random -8.7 deg step overshot 0.102 / 0.123 deg"
 )
 
 

@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from etcgen.config import load_params
+from etcgen.config import ThrottleParams, load_params
 from sil.harness import Record, run
 from sil.metrics import step_metrics
 from sil.pid import D4_RATIO, PidController, damping_optimum
+from sil.robust import N_CORNERS, REL_MOTOR, corner_plant, describe_corner, draw_plant
 from sil.scenarios import LEAD_S, SCENARIOS, select
 
 P = load_params()
@@ -125,3 +126,40 @@ def test_cached_sources_follow_the_templates_the_emitter_reads(tmp_path: Path) -
     f = copy / "etc_ukf.c.j2"
     f.write_text(f.read_text() + "\n/* changed */\n")
     assert _codegen_stamp(copy) != before
+
+
+def test_plant_draws_stay_in_the_box_and_return_to_limp_home() -> None:
+    """Seeded draws: every motor factor within +-20 %, the spring's preloads above M_C (so the
+    plate returns to LH), theta_LH within +-0.2 deg; the same seed gives the same plant."""
+    for seed in range(20):
+        q = draw_plant(P, seed)
+        f = _motor_factors(q)
+        assert np.all(np.abs(f - 1.0) <= REL_MOTOR + 1e-12), (seed, f)
+        assert min(q.spring.above_preload_Nm, q.spring.below_preload_Nm) > q.friction.M_C_Nm
+        assert abs(q.spring.theta_LH_deg - P.spring.theta_LH_deg) <= 0.2
+    assert draw_plant(P, 7) == draw_plant(P, 7) and draw_plant(P, 7) != draw_plant(P, 8)
+
+
+def test_corner_plants_are_the_16_corners_of_the_motor_box() -> None:
+    corners = [corner_plant(P, i) for i in range(N_CORNERS)]
+    signs = {tuple(np.sign(np.round(_motor_factors(q) - 1.0, 9))) for q in corners}
+    assert len(signs) == 16 and all(0.0 not in s for s in signs)  # every corner, once
+    for i, q in enumerate(corners):
+        assert np.allclose(np.abs(_motor_factors(q) - 1.0), REL_MOTOR), i
+        assert min(q.spring.above_preload_Nm, q.spring.below_preload_Nm) > q.friction.M_C_Nm
+        label = describe_corner(i)
+        assert label.count("+") == bin(i).count("1") and len(label.split()) == 4
+    with pytest.raises(ValueError, match="corner index 16"):
+        corner_plant(P, 16)
+
+
+def _motor_factors(q: ThrottleParams) -> np.ndarray:
+    """(J, K_t, R_a, M_C) of q relative to the shipped parameters."""
+    return np.array(
+        [
+            q.motor.J_kg_m2 / P.motor.J_kg_m2,
+            q.motor.K_t_Nm_per_A / P.motor.K_t_Nm_per_A,
+            q.motor.R_a_ohm / P.motor.R_a_ohm,
+            q.friction.M_C_Nm / P.friction.M_C_Nm,
+        ]
+    )
