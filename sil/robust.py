@@ -3,7 +3,10 @@ design the controller was made for."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import NDArray
 
 from etcgen.config import ConfigError, ThrottleParams
 
@@ -13,6 +16,18 @@ LH_SHIFT_DEG = 0.2  # +-0.2 deg on theta_LH
 LOAD_SHARE = 0.2  # load-torque steps of +-20 % of M_C
 
 
+def scaled_motor(p: ThrottleParams, f: Sequence[float] | NDArray[np.float64]) -> ThrottleParams:
+    """p with J, K_t = K_v (one factor) and R_a scaled by f[0], f[1], f[2]."""
+    m = p.motor
+    return p.replace(
+        "motor",
+        J_kg_m2=m.J_kg_m2 * f[0],
+        K_t_Nm_per_A=m.K_t_Nm_per_A * f[1],
+        K_v_V_s_per_rad=m.K_v_V_s_per_rad * f[1],
+        R_a_ohm=m.R_a_ohm * f[2],
+    )
+
+
 def draw_plant(p: ThrottleParams, seed: int, max_tries: int = 100) -> ThrottleParams:
     """One uniform draw; redrawn while the spring could not return the plate to limp-home
     (a preload at most M_C) or the file's cross-field checks fail."""
@@ -20,19 +35,12 @@ def draw_plant(p: ThrottleParams, seed: int, max_tries: int = 100) -> ThrottlePa
     for _ in range(max_tries):
         f = rng.uniform(1 - REL_MOTOR, 1 + REL_MOTOR, size=4)
         s = rng.uniform(1 - REL_SPRING, 1 + REL_SPRING, size=4)
-        m, sp = p.motor, p.spring
+        sp = p.spring
         M_C = p.friction.M_C_Nm * f[3]
         if min(sp.above_preload_Nm * s[0], sp.below_preload_Nm * s[2]) <= M_C:
             continue
         try:
-            q = p.replace(
-                "motor",
-                J_kg_m2=m.J_kg_m2 * f[0],
-                K_t_Nm_per_A=m.K_t_Nm_per_A * f[1],
-                K_v_V_s_per_rad=m.K_v_V_s_per_rad * f[1],
-                R_a_ohm=m.R_a_ohm * f[2],
-            )
-            q = q.replace("friction", M_C_Nm=M_C)
+            q = scaled_motor(p, f[:3]).replace("friction", M_C_Nm=M_C)
             return q.replace(
                 "spring",
                 above_preload_Nm=sp.above_preload_Nm * s[0],
@@ -59,7 +67,7 @@ def corner_plant(p: ThrottleParams, index: int) -> ThrottleParams:
     if not 0 <= index < N_CORNERS:
         raise ValueError(f"corner index {index}: allowed range [0, {N_CORNERS - 1}]")
     f = [1 + REL_MOTOR if (index >> b) & 1 else 1 - REL_MOTOR for b in range(4)]
-    m, sp = p.motor, p.spring
+    sp = p.spring
     M_C = p.friction.M_C_Nm * f[3]
     q = p
     if min(sp.above_preload_Nm, sp.below_preload_Nm) <= M_C:  # the spring first: each replace
@@ -68,14 +76,7 @@ def corner_plant(p: ThrottleParams, index: int) -> ThrottleParams:
             above_preload_Nm=sp.above_preload_Nm * (1 + REL_SPRING),
             below_preload_Nm=sp.below_preload_Nm * (1 + REL_SPRING),
         )
-    q = q.replace(
-        "motor",
-        J_kg_m2=m.J_kg_m2 * f[0],
-        K_t_Nm_per_A=m.K_t_Nm_per_A * f[1],
-        K_v_V_s_per_rad=m.K_v_V_s_per_rad * f[1],
-        R_a_ohm=m.R_a_ohm * f[2],
-    )
-    return q.replace("friction", M_C_Nm=M_C)
+    return scaled_motor(q, f[:3]).replace("friction", M_C_Nm=M_C)
 
 
 def describe_corner(index: int) -> str:
