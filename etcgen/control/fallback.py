@@ -37,6 +37,18 @@ def fallback_deceleration(p: ThrottleParams) -> float:
     return max((m.K_t_Nm_per_A * i_fb - spring_max - fr.M_C_Nm) / m.J_kg_m2, 1.0)
 
 
+def armature_current(p: ThrottleParams, u: float, omega_rad_s: float) -> float:
+    """Steady armature current of eq. (8): (K_ch u - K_v omega) / R_a [A]."""
+    m = p.motor
+    return (m.K_ch * u - m.K_v_V_s_per_rad * omega_rad_s) / m.R_a_ohm
+
+
+def voltage_for_current(p: ThrottleParams, i_a: float, omega_rad_s: float) -> float:
+    """eq. (8) inverted: the voltage that drives the current i_a at the speed omega."""
+    m = p.motor
+    return (m.R_a_ohm * i_a + m.K_v_V_s_per_rad * omega_rad_s) / m.K_ch
+
+
 def fallback_voltage(
     p: ThrottleParams, omega_rad_s: float, theta_deg: float, r_deg: float, u_prev: float
 ) -> float:
@@ -51,7 +63,7 @@ def fallback_voltage(
     i_star = m.J_kg_m2 * (w_star - omega_rad_s) / (m.K_t_Nm_per_A * SPEED_LOOP_T)
     i_star += (p.spring_torque(theta_deg) + friction) / m.K_t_Nm_per_A
     i_star = min(max(i_star, -i_fb), i_fb)
-    u = (m.R_a_ohm * i_star + m.K_v_V_s_per_rad * omega_rad_s) / m.K_ch
+    u = voltage_for_current(p, i_star, omega_rad_s)
     lim = p.limits
     u = min(max(u, u_prev - lim.du_max_V), u_prev + lim.du_max_V)
     return min(max(u, -lim.u_max_V), lim.u_max_V)

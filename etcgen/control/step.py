@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from etcgen.codegen.law_model import LawModel, c_budget
 from etcgen.codegen.law_tables import build_tables
 from etcgen.config import ThrottleParams, stored_params
-from etcgen.control.fallback import fallback_voltage
+from etcgen.control.fallback import armature_current, fallback_voltage, voltage_for_current
 from etcgen.control.governor import governed_reference, governor_step_deg
 from etcgen.control.prefilter import Prefilter
 from etcgen.estimation.ukf import ThrottleUKF
@@ -101,11 +101,9 @@ class ControlStep:
         past its current."""
         if self.ukf.n < 4:
             return u_law
-        m, w = self.p.motor, float(self.xbar[0])
-        i_law = abs(u_law * m.K_ch - m.K_v_V_s_per_rad * w) / m.R_a_ohm
-        i_cap = max(i_law, self.p.limits.i_a_max_A)
-        u_hi = (m.R_a_ohm * i_cap + m.K_v_V_s_per_rad * w) / m.K_ch
-        u_lo = (m.K_v_V_s_per_rad * w - m.R_a_ohm * i_cap) / m.K_ch
+        w = float(self.xbar[0])
+        i_cap = max(abs(armature_current(self.p, u_law, w)), self.p.limits.i_a_max_A)
+        u_lo, u_hi = voltage_for_current(self.p, -i_cap, w), voltage_for_current(self.p, i_cap, w)
         u = u_law + float(self.ukf.x_si[3]) * self.ukf.volt_per_Nm
         return min(max(u, u_lo), u_hi)
 
