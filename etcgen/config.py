@@ -116,6 +116,7 @@ class Prefilter:
     enabled: bool = _flag()
     alpha: float = _num(0.0, 1.0, "1", hi_open=True)
     rest_snap: bool = _flag()
+    far_side_snap: bool = _flag()
     stop_inset_deg: float = _num(0.0, 1.0, "deg")
 
 
@@ -155,6 +156,8 @@ class Ukf:
     q_m_L_Nm: float = _num(0.0, 10.0, "N m per sample", lo_open=True)
     q_m_L_moving_Nm: float = _num(0.0, 10.0, "N m per sample, 0: none")
     moving_omega_rad_s: float = _num(0.0, 1e4, "rad/s")
+    slide_omega_rad_s: float = _num(0.0, 1e4, "rad/s")
+    quantised_update: bool = _flag()
     model_error_deg: float = _num(0.0, 10.0, "deg")
     model_error_deg_per_rad_s: float = _num(0.0, 1.0, "deg per rad/s")
     gate_sigma: float = _num(1.0, 100.0, "standard deviations")

@@ -58,6 +58,7 @@ def step_sources(art: ControllerArtifact, p: ThrottleParams) -> dict[str, str]:
         "alpha": p.prefilter.alpha if p.prefilter.enabled else 0.0,
         "snap_deg": pf.snap_deg,
         "snap_omega": pf.snap_omega,
+        "far_side_snap": pf.far_side,
         "r_min": pf.r_min_deg,  # the travel less prefilter.stop_inset_deg
         "r_max": pf.r_max_deg,
         "sensor_min": p.sensor.min_deg,

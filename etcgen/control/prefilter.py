@@ -13,6 +13,14 @@ tracking origin T^0 of r (|r - r_f| <= design.tracking_error_deg, eq. 27) and th
 so a plate that stuck with r_f still creeping would follow the last tenth of a degree in
 stick-slip hops, each a new breakaway; the snap makes that one small step, which the law
 covers (a 0.1 deg step from rest).
+
+Far-side snap (``prefilter.far_side_snap``, beyond the paper): where the (clamped) reference r
+lies strictly between the estimated plate angle and r_f, r_f jumps to r. The filter softens the
+approach from the plate towards r; an r_f beyond r only remains after the reference reversed
+(r moved back past r_f while the plate was still on its way), and following it would carry the
+plate past r in the old direction before the law may turn it (a random reference that stepped
+back 20 ms after a step overshot 0.8 deg). It never acts in a step from rest, where r_f lies
+between the plate and r.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ class Prefilter:
     r_max_deg: float
     snap_deg: float = 0.0  # the rest snap's reference distance (0: no snap)
     snap_omega: float = 0.0  # ... and its speed (rad/s)
+    far_side: bool = False  # the far-side snap
     r_f_deg: float = 0.0
 
     @classmethod
@@ -42,6 +51,7 @@ class Prefilter:
             p.travel.theta_max_deg - p.prefilter.stop_inset_deg,
             p.design.tracking_error_deg if snap else 0.0,
             p.design.tracking_omega_rad_s if snap else 0.0,
+            p.prefilter.enabled and p.prefilter.far_side_snap,
         )
 
     def clamp(self, ref_deg: float) -> float:
@@ -54,6 +64,13 @@ class Prefilter:
         """One sample: the filtered reference used by the law in this same sample."""
         r = self.clamp(ref_deg)
         self.r_f_deg = self.alpha * self.r_f_deg + (1.0 - self.alpha) * r if self.enabled else r
+        return self.r_f_deg
+
+    def far_side_snap(self, ref_deg: float, theta_deg: float) -> float:
+        """The far-side snap (module doc) after ``step``, with the estimated angle: r_f."""
+        r = self.clamp(ref_deg)
+        if self.far_side and (r - theta_deg) * (self.r_f_deg - r) > 0.0:
+            self.r_f_deg = r
         return self.r_f_deg
 
     def snap(self, ref_deg: float, omega_rad_s: float) -> float:

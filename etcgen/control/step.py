@@ -9,8 +9,9 @@ One sample, in this order (the C API contract of the estimation issue):
 2. prefilter r_f with ref (clamped to the travel less ``prefilter.stop_inset_deg``, paper Sec. V);
 3. UKF measurement update with theta_meas (gating inside the filter);
 4. the estimate is clamped to the law's input box (``meta["input_box_si"]``) so that a
-   momentarily wild estimate is never a bad input to the law; then the prefilter's rest snap
-   with the clamped speed (r_f := r near r at rest, :mod:`etcgen.control.prefilter`);
+   momentarily wild estimate is never a bad input to the law; then the prefilter's far-side
+   snap with the clamped angle (r_f := r where r lies between the plate and r_f) and its rest
+   snap with the clamped speed (r_f := r near r at rest, :mod:`etcgen.control.prefilter`);
 5. law on xbar = [omega^, theta^, m_f^, u_prev, r_f] with u_prev the law's own previous voltage;
    if it answers OUTSIDE with r_f farther than ``governor_deg`` from theta^, the law once more
    with the reference governed to that distance (:mod:`etcgen.control.governor`);
@@ -119,6 +120,7 @@ class ControlStep:
         r_f = self.prefilter.step(ref_deg)
         accepted = self.ukf.update(theta_meas_deg).accepted
         x = np.clip(self.ukf.x_si[:3], self.lo[:3], self.hi[:3])
+        self.prefilter.far_side_snap(ref_deg, float(x[1]))
         r_f = self.prefilter.snap(ref_deg, float(x[0]))
         self.xbar = np.array([x[0], x[1], x[2], self.u_law, r_f])
         du, status = self.law(self.xbar)

@@ -8,6 +8,14 @@ the quantiser's q^2/12 plus the sensor noise. Internally the state is scaled (m_
 ``design.m_f_scale``, as in the synthesis) so that the covariance stays well conditioned in
 float32 as well.
 
+Options (off by default; measured trade-offs in the parameter file):
+- ``quantised_update``: where the prior of the reading is narrow (sd <= 2 quanta) and the
+  reading's cell likely, the update conditions on theta_meas +- q/2 (moment matching of the
+  truncated normal) instead of adding q^2/12 of Gaussian noise, so a reading the prediction
+  already explains leaves the estimate where the model put it;
+- ``slide_omega_rad_s``: a sliding mean faster than this propagates every sigma point with its
+  own m_f (no sigma point in a breakaway cell; removes omega-hat's 3-5 rad/s lag in fast moves).
+
 Robustness:
 - innovation gating: the normalised innovation nu / sqrt(S) is compared with ``gate_sigma``; S
   includes a model-error term that grows with the estimated speed (the DT model errs by a few
@@ -27,6 +35,7 @@ Robustness:
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +47,13 @@ from etcgen.model.pwa import PWAModel
 Array = NDArray[np.float64]
 
 JITTER_REL = 1e-9  # diagonal jitter (relative to the trace) for a failed Cholesky factorisation
+#: The quantised update acts where the prior of the reading is narrower than this many quanta
+#: (wider, the Gaussian q^2/12 update is as good: Sheppard's correction) ...
+CELL_SD_MAX_QUANTA = 2.0
+#: ... and gives the reading's cell at least this prior probability (farther out, the tails'
+#: moments lose their accuracy in float32: the Gaussian update takes the surprise instead).
+CELL_P_MIN = 1e-3
+INV_SQRT2, INV_SQRT2PI = 1.0 / math.sqrt(2.0), 1.0 / math.sqrt(2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -68,13 +84,21 @@ class ThrottleUKF:
         #: |omega-hat| > moving_omega; 0 without the m_L state
         self.q_moving = (u.q_m_L_moving_Nm * s) ** 2 if self.n == 4 else 0.0
         self.moving_omega = u.moving_omega_rad_s
+        #: a sliding mean faster than this propagates every sigma point with its m_f
+        #: (``_sliding_fast``)
+        self.slide_omega = u.slide_omega_rad_s
+        self.m_c_internal = params.friction.M_C_Nm * s
+        self.quantised = u.quantised_update
         p0_std = np.array([u.p0_omega_rad_s, params.sensor.quantum_deg, u.p0_m_f_Nm, u.p0_m_L_Nm])[
             : self.n
         ]
         self.P0 = np.diag((p0_std * self.scale) ** 2)
-        self.R = params.sensor.quantum_deg**2 / 12.0 + params.sensor.noise_std_deg**2
+        self.R_quantum = params.sensor.quantum_deg**2 / 12.0
+        self.R_noise = params.sensor.noise_std_deg**2
         self.volt_per_Nm = params.volt_per_Nm  # m_L acts as this voltage offset per N m
         self.cholesky_resets = 0
+        self.cell_updates = 0  # measurement updates on the quantisation cell (diagnostics)
+        self.shared_m_f_predictions = 0  # predictions with every sigma point at the mean's m_f
         self.gated_run = 0  # consecutive gated-out measurements
         #: DT dynamics of each sigma point at the last prediction (diagnostics: where F switches)
         self.last_dynamics = np.full(2 * self.n + 1, -1, dtype=np.int64)
@@ -133,12 +157,33 @@ class ThrottleUKF:
     def predict(self, u: float) -> None:
         """Time update with the voltage applied over the coming sample."""
         Q = self._process_noise()
-        Z = self._f(self._sigma_points(), u)
+        Z = self._sigma_points()
+        if self._sliding_fast():
+            Z[:, 2] = self.z[2]
+            self.shared_m_f_predictions += 1
+        Z = self._f(Z, u)
         z = self.wm @ Z
         D = Z - z
         self.z = z
         self.P = _sym(D.T @ (self.wc[:, None] * D) + Q)
         self.u_prev = u
+
+    def _sliding_fast(self) -> bool:
+        """The mean slides (s m_f >= M_C with s the sign of omega) faster than
+        ``ukf.slide_omega_rad_s`` (0: never): then every sigma point is propagated with the
+        mean's m_f. The sliding
+        map neither reads m_f nor leaves it free (m_f+ := s (1 + eps) M_C), while a point that
+        m_f's spread puts below M_C falls into a breakaway cell (presliding until T/(2n), with
+        its damping), which is not a state a plate this fast can be in: such points made
+        omega-hat lag a fast move by 3-5 rad/s."""
+        w, m_f = float(self.z[0]), float(self.z[2])
+        if self.slide_omega <= 0.0:  # off
+            return False
+        if w > self.slide_omega:
+            return m_f >= self.m_c_internal
+        if w < -self.slide_omega:
+            return m_f <= -self.m_c_internal
+        return False
 
     def _process_noise(self) -> Array:
         """Q, with the m_L random walk widened by ``q_m_L_moving_Nm`` while the estimated speed
@@ -161,7 +206,8 @@ class ThrottleUKF:
         model_err = self.p.ukf.model_error_deg + self.p.ukf.model_error_deg_per_rad_s * abs(
             float(self.z[0])
         )
-        S = float(self.P[1, 1]) + self.R + model_err**2
+        Sz = float(self.P[1, 1]) + self.R_noise + model_err**2  # the reading's error, unquantised
+        S = Sz + self.R_quantum
         nu = theta_meas_deg - y_mean
         nis = abs(nu) / np.sqrt(S)
         if not nis <= self.p.ukf.gate_sigma:  # also NaN and inf
@@ -170,13 +216,42 @@ class ThrottleUKF:
                 return UpdateResult(False, float(nis))
             # re-acquisition: the disagreement outlasted an outlier; accept it, widened
             self.P = self.P + self.P0
-            S = float(self.P[1, 1]) + self.R + model_err**2
+            Sz = float(self.P[1, 1]) + self.R_noise + model_err**2
+            S = Sz + self.R_quantum
         self.gated_run = 0
         C = self.P[:, 1].copy()
-        K = C / S
-        self.z = self.z + K * nu
-        self.P = _sym(self.P - np.outer(K, K) * S)
+        cell = self._cell_moments(nu, Sz) if self.quantised else None
+        if cell is None:
+            K = C / S
+            self.z = self.z + K * nu
+            self.P = _sym(self.P - np.outer(K, K) * S)
+        else:  # moment matching: E[x | cell] and Cov[x | cell] of the linear-Gaussian prior
+            shift, var = cell
+            self.cell_updates += 1
+            self.z = self.z + C * (shift / Sz)
+            self.P = _sym(self.P - np.outer(C, C) * ((Sz - var) / Sz**2))
         return UpdateResult(True, float(nis))
+
+    def _cell_moments(self, nu: float, Sz: float) -> tuple[float, float] | None:
+        """Mean shift and variance of the prior N(0, Sz) of the reading's error (theta plus
+        model error and sensor noise, relative to the prediction) truncated to the reading's
+        quantisation cell [nu - q/2, nu + q/2]; None where the Gaussian update is used instead
+        (``CELL_SD_MAX_QUANTA``, ``CELL_P_MIN``)."""
+        q = self.p.sensor.quantum_deg
+        sd = math.sqrt(Sz)
+        if not sd <= CELL_SD_MAX_QUANTA * q:
+            return None
+        a, b = (nu - 0.5 * q) / sd, (nu + 0.5 * q) / sd
+        if a > 0.0:  # the probability from the nearer tail (no cancellation)
+            prob = 0.5 * (math.erfc(a * INV_SQRT2) - math.erfc(b * INV_SQRT2))
+        else:
+            prob = 0.5 * (math.erfc(-b * INV_SQRT2) - math.erfc(-a * INV_SQRT2))
+        if not prob >= CELL_P_MIN:
+            return None
+        pa, pb = math.exp(-0.5 * a * a) * INV_SQRT2PI, math.exp(-0.5 * b * b) * INV_SQRT2PI
+        ratio = (pa - pb) / prob
+        var = Sz * (1.0 + (a * pa - b * pb) / prob - ratio * ratio)
+        return sd * ratio, min(max(var, 0.0), Sz)
 
 
 def ukf_model_params(p: ThrottleParams) -> ThrottleParams:

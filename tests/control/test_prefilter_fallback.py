@@ -56,6 +56,28 @@ def test_rest_snap_ends_the_tail_inside_the_tracking_origin() -> None:
     assert off.snap(32.0, 0.0) == held < 32.0
 
 
+def test_far_side_snap_acts_only_on_a_reference_behind_the_filter() -> None:
+    """r_f jumps to r where r lies strictly between the plate and r_f (a reversal while the
+    plate moves), never in a step from rest or while r_f lies between the plate and r."""
+    f = Prefilter.from_params(P)
+    f.reset(38.0)
+    for _ in range(4):  # a step up from rest: r_f between the plate and r
+        r_f = f.step(46.0)
+        assert f.far_side_snap(46.0, 38.5) == r_f < 46.0
+    assert f.far_side_snap(46.0, 46.05) == 46.0  # the plate passed r: nothing left to soften
+    f.reset(44.4)
+    r_f = f.step(43.5)  # r reversed below r_f while the plate, at 42.3, is still below r
+    assert r_f > 43.5
+    assert f.far_side_snap(43.5, 42.3) == 43.5
+    f.reset(44.4)
+    r_f = f.step(41.0)  # r reversed below the plate as well: the filter's tail is kept
+    assert f.far_side_snap(41.0, 42.3) == r_f
+    off = Prefilter.from_params(P.replace("prefilter", far_side_snap=False))
+    off.reset(44.4)
+    r_f = off.step(43.5)
+    assert off.far_side_snap(43.5, 42.3) == r_f > 43.5
+
+
 @pytest.mark.parametrize(
     ("theta0", "r"), [(15.0, 90.0), (90.0, 15.0), (30.0, 32.0), (19.0, 21.0), (102.0, 13.5)]
 )

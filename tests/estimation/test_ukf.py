@@ -70,34 +70,94 @@ def test_speed_estimate_during_a_2deg_move(theta: float, sign: float) -> None:
     assert not any(rec["rejected"])
 
 
-#: A known defect of the filter (measured, fix not adopted; see the issue-6 closing notes).
+#: A known behaviour of the default filter (ukf.slide_omega_rad_s = 0; see the issue-6 notes).
 SLIDING_LAG = (
     "UKF: m_f's process noise spreads the sigma points of a sliding mean across M_C; those below "
     "it fall into breakaway cells (switch at T/(2n), presliding damping until then), ~30 rad/s "
-    "slower at 145 rad/s, so omega-hat lags a fast move by 3-5 rad/s. Propagating every sigma "
-    "point with the mean's m_f removes the lag but moved the nominal creep outcomes "
-    "(stairs2_above_lh settled in 200 ms) and 108 -> 96 robust runs in spec; doing so only "
-    "above 60 rad/s left the <= 2 deg steps as they were and brought step50 to 147 rad/s, but "
-    "the end games of the -15 deg stair and of a random -8.7 deg step overshot 0.102 / 0.123 deg"
+    "slower at 145 rad/s, so omega-hat lags a fast move by 3-5 rad/s. ukf.slide_omega_rad_s = 60 "
+    "removes the lag (the case below) and keeps 50 deg steps within 142 rad/s, but the lag is a "
+    "braking reserve on weaker motors: robust runs in spec 120 -> 114 of 150, so it is off"
 )
 
 
-@pytest.mark.xfail(strict=True, reason=SLIDING_LAG)
-@pytest.mark.parametrize(("theta", "u"), [(30.0, 1.75), (35.0, 1.3)])
-def test_no_speed_lag_while_sliding_fast(theta: float, u: float) -> None:
-    """A fast move at a constant voltage (50-150 rad/s, inside the model's speed box): once the
-    plate slides, omega-hat has no systematic lag (mean error within 1 rad/s over samples 5..;
-    the speed quantum of the angle is 7.7 rad/s)."""
+def _sliding_fast_error(p: object, theta: float, u: float) -> float:
+    """Mean omega-hat error over samples 5.. of a fast move at a constant voltage (50-150 rad/s,
+    inside the model's speed box)."""
     plant = ThrottlePlant(P)
     plant.reset_at_rest(theta)
     sensor = AngleSensor.from_params(P)
-    f = ThrottleUKF(P, MODEL)
+    f = ThrottleUKF(p, MODEL)  # type: ignore[arg-type]
     f.init(sensor.read(theta), 0.0)
     rec = run(plant, f, sensor, [u] * 18)
     w = np.abs(rec["w"][5:])
     assert 50.0 <= w.min() and w.max() <= 150.0  # sliding fast, inside the model's box
     assert not any(rec["rejected"])
-    assert abs(np.mean(rec["w_err"][5:])) <= 1.0
+    return float(np.mean(rec["w_err"][5:]))
+
+
+FAST_MOVES = [(30.0, 1.75), (35.0, 1.3)]
+
+
+@pytest.mark.xfail(strict=True, reason=SLIDING_LAG)
+@pytest.mark.parametrize(("theta", "u"), FAST_MOVES)
+def test_no_speed_lag_while_sliding_fast(theta: float, u: float) -> None:
+    """Once the plate slides, omega-hat has no systematic lag (mean error within 1 rad/s; the
+    speed quantum of the angle is 7.7 rad/s)."""
+    assert abs(_sliding_fast_error(P, theta, u)) <= 1.0
+
+
+@pytest.mark.parametrize(("theta", "u"), FAST_MOVES)
+def test_sliding_sigma_points_share_m_f_above_the_slide_speed(theta: float, u: float) -> None:
+    """With ukf.slide_omega_rad_s on, the same moves have no lag; the default lags (negative
+    mean error: omega-hat below the plate's speed)."""
+    assert P.ukf.slide_omega_rad_s == 0.0  # off by default
+    assert _sliding_fast_error(P.replace("ukf", slide_omega_rad_s=60.0), theta, u) == (
+        pytest.approx(0.0, abs=1.0)
+    )
+    assert abs(_sliding_fast_error(P, theta, u)) > 1.0
+
+
+@pytest.mark.parametrize(
+    ("nu", "Sz"),
+    [(0.0, 0.02**2), (0.03, 0.02**2), (-0.08, 0.03**2), (0.12, 0.05**2), (0.0, 0.2**2)],
+)
+def test_cell_moments_are_those_of_the_truncated_normal(nu: float, Sz: float) -> None:
+    """The quantised update's shift and variance against scipy's truncated normal (the prior
+    N(0, Sz) of the reading's error on the cell [nu - q/2, nu + q/2])."""
+    from scipy.stats import truncnorm
+
+    q = P.sensor.quantum_deg
+    f = ThrottleUKF(P.replace("ukf", quantised_update=True), MODEL)
+    sd = np.sqrt(Sz)
+    cell = f._cell_moments(nu, Sz)
+    if sd > 2.0 * q:  # a wide prior: the Gaussian update is used
+        assert cell is None
+        return
+    assert cell is not None
+    mean, var = truncnorm.stats((nu - q / 2) / sd, (nu + q / 2) / sd, scale=sd, moments="mv")
+    assert cell[0] == pytest.approx(float(mean), abs=1e-9)
+    assert cell[1] == pytest.approx(float(var), rel=1e-6, abs=1e-12)
+
+
+def test_quantised_update_keeps_a_prediction_the_reading_explains() -> None:
+    """At rest with a narrow prior inside the reading's cell, the cell update moves the angle
+    less than the Gaussian q^2/12 update and keeps the variance within the cell's; a reading
+    two cells away is still taken (it falls back to the Gaussian update)."""
+    q = P.sensor.quantum_deg
+    y = quantize(30.0, q)
+    moved = {}
+    for on in (False, True):
+        f = ThrottleUKF(P.replace("ukf", quantised_update=on), MODEL)
+        f.init(y + 0.03, 0.0)  # the estimate 0.03 deg above the cell centre
+        f.P[1, 1] = 0.015**2
+        f.update(y)
+        moved[on] = abs(float(f.x_si[1]) - (y + 0.03))
+        assert 0.0 < float(f.P[1, 1]) < q * q / 12.0
+    assert moved[True] < 0.5 * moved[False]
+    f = ThrottleUKF(P.replace("ukf", quantised_update=True), MODEL)
+    f.init(y, 0.0)
+    f.P[1, 1] = 0.05**2
+    assert f.update(y + 2 * q).accepted and float(f.x_si[1]) > y + q
 
 
 def test_single_outlier_is_gated_at_rest() -> None:

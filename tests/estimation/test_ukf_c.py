@@ -47,9 +47,13 @@ def recorded_run(seed: int, n: int = 300) -> tuple[list[float], list[float], flo
     return meas, us, u0
 
 
-@pytest.mark.parametrize("load_state", [False, True])
-def test_c_ukf_matches_python_on_replay(load_state: bool, tmp_path: Path) -> None:
+@pytest.mark.parametrize(("load_state", "options"), [(False, False), (True, False), (False, True)])
+def test_c_ukf_matches_python_on_replay(load_state: bool, options: bool, tmp_path: Path) -> None:
+    """Replayed measurements and voltages; ``options``: the quantised update and the shared m_f
+    of fast sliding (``ukf.quantised_update``, ``ukf.slide_omega_rad_s``), off by default."""
     p = P0.replace("ukf", load_state=load_state)
+    if options:
+        p = p.replace("ukf", quantised_update=True, slide_omega_rad_s=60.0)
     ffi, lib = build(p, tmp_path)
     meas, us, u0 = recorded_run(seed=3)
     ref = ThrottleUKF(p, MODEL)
@@ -72,6 +76,11 @@ def test_c_ukf_matches_python_on_replay(load_state: bool, tmp_path: Path) -> Non
             fast += w_before > p.ukf.moving_omega_rad_s
     if load_state:
         assert fast > 10
+    if options:  # both options acted in this replay
+        assert ref.cell_updates > 50 and ref.shared_m_f_predictions > 5, (
+            ref.cell_updates,
+            ref.shared_m_f_predictions,
+        )
 
 
 def test_c_ukf_covariance_failure_path(tmp_path: Path) -> None:

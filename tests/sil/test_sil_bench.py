@@ -98,6 +98,27 @@ def test_references_at_the_travel_ends_are_held_by_the_law(
         _check_limits(res)
 
 
+@pytest.mark.parametrize(
+    ("start", "first", "then"), [(38.0, 46.2, 43.5), (38.0, 30.0, 32.0), (38.0, 60.0, 50.0)]
+)
+def test_a_reversal_while_the_plate_moves_does_not_carry_it_past_the_new_reference(
+    default_artifact: ControllerArtifact,
+    params: ThrottleParams,
+    start: float,
+    first: float,
+    then: float,
+) -> None:
+    """A reference that steps back 25 ms after a step, while the plate is still on its way:
+    the prefilter's far-side snap lets the law brake for the new reference at once instead of
+    following r_f past it (without the snap: 0.86, 0.28 and 0.83 deg)."""
+    tom = make_controllers(["tom"], default_artifact, params)["tom"]
+    sc = Scenario("reversal", "", start, (("hold", first, 0.025), ("hold", then, 0.3)))
+    res = run_one("tom", tom, sc, params)
+    last = res.steps[-1]
+    assert last.overshoot_deg <= 0.2 and last.ss_error_deg <= 0.155, last
+    assert res.max_current_A <= I_MAX_A and res.max_omega_rad_s <= W_MAX
+
+
 @pytest.fixture(scope="module")
 def beyond(default_artifact: ControllerArtifact, params: ThrottleParams) -> list[RunResult]:
     return run_bench(select("beyond"), ["tom"], params, default_artifact)
