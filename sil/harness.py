@@ -49,13 +49,16 @@ def run(
     m_L_Nm: float = 0.0,
     load_from_s: float = 0.0,
     power_loss_from_s: float | None = None,
+    plant: ThrottlePlant | None = None,
 ) -> Record:
     """Run ``scenario``; the plant may have other parameters than the design (robustness). The
     load torque ``m_L_Nm`` acts from ``load_from_s`` on (a load step; 0: from the start). From
-    ``power_loss_from_s`` on the motor gets 0 V whatever the controller asks (a power loss)."""
+    ``power_loss_from_s`` on the motor gets 0 V whatever the controller asks (a power loss).
+    ``plant``: the plant to drive (reset at rest at the scenario's start; default: a new one
+    of ``plant_params``), e.g. one a diagnostic estimator reads the true state of."""
     pp = params if plant_params is None else plant_params
     r = scenario.reference(params.T)
-    plant = ThrottlePlant(pp)
+    plant = ThrottlePlant(pp) if plant is None else plant
     plant.reset_at_rest(scenario.start_deg)
     sensor = AngleSensor.from_params(pp) if sensor is None else sensor
     rec: dict[str, list[float]] = {k: [] for k in ("th", "meas", "u", "w", "imax", "wmax")}

@@ -103,6 +103,21 @@ def test_pid_keeps_the_speed_limit_on_15deg_steps() -> None:
     assert rec.max_abs_current.max() <= P.limits.i_a_max_A
 
 
+def test_harness_drives_a_plant_it_is_given() -> None:
+    """``run(..., plant=...)`` resets that plant at the scenario's start and drives it (the
+    oracle benchmark reads its true state); the record is the one of a plant of its own."""
+    from sil.plant import ThrottlePlant
+
+    sc = SCENARIOS["step02_below_lh"]
+    plant = ThrottlePlant(P)
+    plant.reset_at_rest(60.0)
+    given = run(PidController(P), sc, P, plant=plant)
+    own = run(PidController(P), sc, P)
+    assert plant.t == pytest.approx(len(given.r) * P.T)
+    assert plant.theta_deg == pytest.approx(own.theta[-1], abs=0.05)
+    assert np.array_equal(given.theta, own.theta)
+
+
 def test_pid_survives_nan_measurement() -> None:
     c = PidController(P)
     c.init(30.0)
