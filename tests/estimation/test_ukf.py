@@ -119,7 +119,14 @@ def test_sliding_sigma_points_share_m_f_above_the_slide_speed(theta: float, u: f
 
 @pytest.mark.parametrize(
     ("nu", "Sz"),
-    [(0.0, 0.02**2), (0.03, 0.02**2), (-0.08, 0.03**2), (0.12, 0.05**2), (0.0, 0.2**2)],
+    [
+        (0.0, 0.02**2),
+        (0.03, 0.02**2),
+        (-0.08, 0.03**2),
+        (0.12, 0.05**2),
+        (0.0, 0.2**2),
+        (0.0, 0.3**2),
+    ],
 )
 def test_cell_moments_are_those_of_the_truncated_normal(nu: float, Sz: float) -> None:
     """The quantised update's shift and variance against scipy's truncated normal (the prior
