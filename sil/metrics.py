@@ -51,3 +51,39 @@ def step_metrics(rec: Record) -> list[StepMetrics]:
             )
         )
     return out
+
+
+@dataclass(frozen=True)
+class StepLimits:
+    """The SIL issue's bounds on one step (nominal plant, the paper's prefilter): settling
+    within 55 ms for steps up to 2 deg and 75 ms above, overshoot 0.1 deg, steady-state error
+    0.155 deg (0.1 deg of the tracking origin + half a quantum), u peak-to-peak 10 mV."""
+
+    small_step_deg: float = 2.0
+    settling_small_s: float = 0.055
+    settling_large_s: float = 0.075
+    overshoot_deg: float = 0.1
+    ss_error_deg: float = 0.155
+    u_p2p_V: float = 0.010
+
+    def is_small(self, s: StepMetrics) -> bool:
+        return abs(s.step_deg) <= self.small_step_deg + 1e-9
+
+    def settling_limit_s(self, s: StepMetrics) -> float:
+        return self.settling_small_s if self.is_small(s) else self.settling_large_s
+
+    def violations(self, s: StepMetrics) -> list[str]:
+        """The bounds ``s`` misses: "settling", "overshoot", "ss_error", "u_p2p"."""
+        out = []
+        if s.settling_s > self.settling_limit_s(s) + 1e-9:
+            out.append("settling")
+        if s.overshoot_deg > self.overshoot_deg:
+            out.append("overshoot")
+        if s.ss_error_deg > self.ss_error_deg:
+            out.append("ss_error")
+        if s.u_p2p_ss_V > self.u_p2p_V:
+            out.append("u_p2p")
+        return out
+
+
+STEP_LIMITS = StepLimits()

@@ -3,6 +3,7 @@ paper's experiments, random references, robustness draws, and the `etcgen sil` c
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -12,10 +13,10 @@ import pytest
 from etcgen.config import ThrottleParams, load_params
 from etcgen.synthesis.artifact import ControllerArtifact
 from sil.bench import RunResult, make_controllers, run_bench, run_one, run_robust
+from sil.metrics import STEP_LIMITS, StepMetrics
 from sil.random_refs import random_reference
 from sil.scenarios import BEYOND_PAPER, SCENARIOS, Scenario, select
 
-SMALL_STEP_DEG = 2.0 + 1e-9
 I_MAX_A, W_MAX = 2.0, 150.0  # the true plant's limits (paper Sec. II)
 
 
@@ -32,7 +33,7 @@ def nominal(default_artifact: ControllerArtifact, params: ThrottleParams) -> lis
 def _check_limits(res: RunResult) -> None:
     """Overshoot <= 0.1 deg, and the true plant within 2 A and 150 rad/s."""
     for s in res.steps:
-        assert s.overshoot_deg <= 0.1, (res.scenario, res.controller, s)
+        assert "overshoot" not in STEP_LIMITS.violations(s), (res.scenario, res.controller, s)
     assert res.max_current_A <= I_MAX_A and res.max_omega_rad_s <= W_MAX, res.scenario
 
 
@@ -40,10 +41,22 @@ def _check_settling(res: RunResult) -> None:
     """<= 55 ms for steps up to 2 deg, <= 75 ms above; u peak-to-peak <= 10 mV in the
     steady-state window (a late correction falls into it); no fallback."""
     for s in res.steps:
-        limit = 55.0 if abs(s.step_deg) <= SMALL_STEP_DEG else 75.0
-        assert 1e3 * s.settling_s <= limit, (res.scenario, round(s.t_step_s, 3), s)
-        assert s.u_p2p_ss_V <= 0.010, (res.scenario, s)
+        missed = STEP_LIMITS.violations(s)
+        assert "settling" not in missed, (res.scenario, round(s.t_step_s, 3), s)
+        assert "u_p2p" not in missed, (res.scenario, s)
     assert res.levels.get(-1, 0) == 0, (res.scenario, "fallback used")
+
+
+def test_step_limits_are_the_issues_bounds() -> None:
+    """The shared criteria (sil.metrics.STEP_LIMITS, also used by benchmarks/bench_random.py)
+    against the issue's numbers, on both sides of each bound."""
+    ok = StepMetrics(0.0, 2.0, 0.055, 0.1, 0.155, 0.010)
+    assert STEP_LIMITS.violations(ok) == []
+    assert STEP_LIMITS.violations(dataclasses.replace(ok, step_deg=2.01, settling_s=0.075)) == []
+    late = dataclasses.replace(ok, settling_s=0.060)
+    assert STEP_LIMITS.violations(late) == ["settling"]
+    bad = StepMetrics(0.0, -15.0, 0.080, 0.101, 0.156, 0.011)
+    assert STEP_LIMITS.violations(bad) == ["settling", "overshoot", "ss_error", "u_p2p"]
 
 
 #: The known gaps of the default law (issue 3): a step can stop up to 0.155 deg short (the
