@@ -677,7 +677,8 @@ def worst_case_report(
         m = _measure(session, states, p, n.steps, governor_step_deg(art))
         runs, _, every = _run_scenarios(session, scenarios, ["tom"], p)
     X = np.vstack(list(states.values()))
-    costs = fit_costs(count_ops(t, X, budget), m.law)
+    counts = count_ops(t, X, budget)
+    costs = fit_costs(counts, m.law)
     refined = refined_bound(t, costs, n.refine_nodes)
     refined.pop("deep_states")
     box = static_bound(t.index, t.quant.qmax, costs)
@@ -690,31 +691,53 @@ def worst_case_report(
         costs,
         box,
         refined,
-        budget_bound(t, costs, budget, m.law_calls),
+        budget_bound(t, admissible_costs(costs, counts, m.law), budget, m.law_calls),
         _cross_check(elf, X[top], m.law[top]),
     )
 
 
-def budget_bound(t: Any, costs: Any, budget: int, calls: int) -> dict[str, Any]:
+def admissible_costs(fitted: Any, counts: dict[str, Any], measured: NDArray[Any]) -> list[Any]:
+    """The per-operation cost models that bound every measured etc_law call (within the
+    icount resolution): the one fitted to these calls, and the shipped
+    ``law_cost.DEFAULT_COSTS`` (the units the C code charges) where it bounds them too. Both
+    are models of the same calls; the non-negative least-squares fit shares the cost of
+    operations that always occur together (a node descent and its coordinate tests) unevenly,
+    so its ratio to the units can be far from 1 although the prices agree."""
+    from etcgen.codegen.law_cost import DEFAULT_COSTS
+
+    out = [fitted]
+    if np.all(DEFAULT_COSTS.price(counts) + RESOLUTION >= measured):
+        out.append(DEFAULT_COSTS)
+    return out
+
+
+def budget_bound(t: Any, models: list[Any], budget: int, calls: int) -> dict[str, Any]:
     """The most instructions the law's searches of one etc_step can take under the work budget
     (shared by its ``calls`` etc_law calls): each call's fixed part and set overheads, plus the
-    budget priced at the largest ratio of a measured per-operation cost to the work units the C
-    code charges for it (etcgen/codegen/law_cost.py: the units are the default costs)."""
-    from etcgen.codegen.law_cost import work_costs
+    budget priced at the largest ratio of a per-operation cost to the work units the C code
+    charges for it (etcgen/codegen/law_cost.py: the units are the default costs). Every model
+    in ``models`` bounds the measured calls (``admissible_costs``); the smallest bound is
+    taken, and its model named."""
+    from etcgen.codegen.law_cost import DEFAULT_COSTS, work_costs
 
     units = work_costs(t)
     ops = ("nodes", "candidates", "coords", "box_pass", "rows")
-    ratio = max(getattr(costs, op) / max(getattr(units, op), 1) for op in ops)
-    per_call = costs.fixed + costs.sets * len(t.index.sets)
-    searched = int(np.ceil(ratio * budget))
-    return {
-        "budget": budget,
-        "units": {op: getattr(units, op) for op in ("sets", *ops)},
-        "largest_cost_ratio": ratio,
-        "calls": calls,
-        "etc_law": per_call + searched,
-        "instructions": calls * per_call + searched,
-    }
+    best: dict[str, Any] = {}
+    for costs in models:
+        ratio = max(getattr(costs, op) / max(getattr(units, op), 1) for op in ops)
+        per_call = costs.fixed + costs.sets * len(t.index.sets)
+        searched = int(np.ceil(ratio * budget))
+        if not best or calls * per_call + searched < best["instructions"]:
+            best = {
+                "budget": budget,
+                "units": {op: getattr(units, op) for op in ("sets", *ops)},
+                "costs": "shipped" if costs is DEFAULT_COSTS else "fitted",
+                "largest_cost_ratio": ratio,
+                "calls": calls,
+                "etc_law": per_call + searched,
+                "instructions": calls * per_call + searched,
+            }
+    return best
 
 
 def _assemble(

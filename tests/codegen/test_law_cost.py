@@ -90,3 +90,28 @@ def test_bounds_of_empty_leaves(fixed_law: Emitted) -> None:
     assert less["per_set"][-1]["instructions"] == DEFAULT_COSTS.sets + nodes
     assert less["instructions"] < full["instructions"]
     assert static_bound(t0.index, t.quant.qmax, DEFAULT_COSTS)["per_set"][-1]["counts"]["rows"] == 0
+
+
+def test_budget_bound_takes_the_smallest_admissible_cost_model(
+    fixed_law: Emitted, states: dict[str, np.ndarray]
+) -> None:
+    """sil.pil: the shipped costs enter the work-budget bound only where they bound every
+    measured call; of the admissible models the smaller bound is taken. A fitted model that
+    puts 30 % more on a node descent (as a least-squares fit of collinear operations can)
+    must not decide the bound when the shipped costs explain the calls as well."""
+    from sil.pil import RESOLUTION, admissible_costs, budget_bound
+
+    t = fixed_law.tables
+    X = np.vstack([states["uniform"], states["outside"]])
+    counts = count_ops(t, X, 5000)
+    measured = DEFAULT_COSTS.price(counts)  # calls the shipped model prices exactly
+    fitted = dataclasses.replace(DEFAULT_COSTS, nodes=round(1.3 * DEFAULT_COSTS.nodes))
+    models = admissible_costs(fitted, counts, measured)
+    assert models == [fitted, DEFAULT_COSTS]
+    wb = budget_bound(t, models, 5000, 2)
+    assert wb["costs"] == "shipped" and wb["largest_cost_ratio"] == 1.0
+    assert wb["instructions"] == 2 * DEFAULT_COSTS.fixed + 5000
+    assert budget_bound(t, [fitted], 5000, 2)["instructions"] > wb["instructions"]
+    # calls the shipped model underprices by more than the resolution: only the fit remains
+    heavier = measured + RESOLUTION + 1
+    assert admissible_costs(fitted, counts, heavier) == [fitted]
