@@ -16,6 +16,7 @@ is judged on a few hundred steps rather than on the four seeds of CI.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -87,7 +88,7 @@ def main() -> None:
             )
         out["controllers"][name] = {
             "steps": len(steps),
-            "missed": [{"seed": seed, **s.__dict__} for seed, s in missed],
+            "missed": [{"seed": seed, **dataclasses.asdict(s)} for seed, s in missed],
             "fallback_samples": fallback,
             "max_current_A": i_max,
             "max_omega_rad_s": w_max,

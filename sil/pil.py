@@ -722,22 +722,22 @@ def budget_bound(t: Any, models: list[Any], budget: int, calls: int) -> dict[str
 
     units = work_costs(t)
     ops = ("nodes", "candidates", "coords", "box_pass", "rows")
-    best: dict[str, Any] = {}
-    for costs in models:
+
+    def bound(costs: Any) -> tuple[int, int, float, Any]:  # (instructions, per call, ratio, costs)
         ratio = max(getattr(costs, op) / max(getattr(units, op), 1) for op in ops)
         per_call = costs.fixed + costs.sets * len(t.index.sets)
-        searched = int(np.ceil(ratio * budget))
-        if not best or calls * per_call + searched < best["instructions"]:
-            best = {
-                "budget": budget,
-                "units": {op: getattr(units, op) for op in ("sets", *ops)},
-                "costs": "shipped" if costs is DEFAULT_COSTS else "fitted",
-                "largest_cost_ratio": ratio,
-                "calls": calls,
-                "etc_law": per_call + searched,
-                "instructions": calls * per_call + searched,
-            }
-    return best
+        return calls * per_call + int(np.ceil(ratio * budget)), per_call, ratio, costs
+
+    total, per_call, ratio, costs = min((bound(c) for c in models), key=lambda b: b[0])
+    return {
+        "budget": budget,
+        "units": {op: getattr(units, op) for op in ("sets", *ops)},
+        "costs": "shipped" if costs is DEFAULT_COSTS else "fitted",
+        "largest_cost_ratio": ratio,
+        "calls": calls,
+        "etc_law": total - (calls - 1) * per_call,
+        "instructions": total,
+    }
 
 
 def _assemble(

@@ -74,7 +74,7 @@ def test_paper_scenarios_limits_and_accuracy(
     for res in nominal:
         _check_limits(res)
         for s in res.steps:
-            assert s.ss_error_deg <= 0.155, (res.scenario, s)
+            assert "ss_error" not in STEP_LIMITS.violations(s), (res.scenario, s)
     ramp = next(r for r in nominal if r.scenario == "ramp_through_lh").ramp
     slope_max = 40.0  # deg/s, the steeper part of the ramp
     assert ramp["max_rf_err_outside_lh_deg"] <= 0.1 + slope_max * params.T + 0.055
@@ -107,7 +107,7 @@ def test_references_at_the_travel_ends_are_held_by_the_law(
         res = run_one("tom", tom, Scenario("travel_end", "", start, segs), params)
         assert res.levels.get(-1, 0) == 0, (start, res.levels)
         for s in res.steps:
-            assert s.ss_error_deg <= 0.155 and s.u_p2p_ss_V <= 0.010, s
+            assert not {"ss_error", "u_p2p"} & set(STEP_LIMITS.violations(s)), s
         _check_limits(res)
 
 
@@ -128,7 +128,7 @@ def test_a_reversal_while_the_plate_moves_does_not_carry_it_past_the_new_referen
     sc = Scenario("reversal", "", start, (("hold", first, 0.025), ("hold", then, 0.3)))
     res = run_one("tom", tom, sc, params)
     last = res.steps[-1]
-    assert last.overshoot_deg <= 0.2 and last.ss_error_deg <= 0.155, last
+    assert last.overshoot_deg <= 0.2 and last.ss_error_deg <= STEP_LIMITS.ss_error_deg, last
     assert res.max_current_A <= I_MAX_A and res.max_omega_rad_s <= W_MAX
 
 
@@ -147,7 +147,8 @@ def test_beyond_paper_references_settle_within_the_bounds(beyond: list[RunResult
         assert len(res.steps) == len(dwells), res.scenario
         for s, dwell in zip(res.steps, dwells, strict=True):
             # settled before the steady-state window (the last 100 ms of the dwell)
-            assert s.settling_s <= dwell - 0.1 and s.ss_error_deg <= 0.155, (res.scenario, s)
+            assert s.settling_s <= dwell - 0.1, (res.scenario, s)
+            assert s.ss_error_deg <= STEP_LIMITS.ss_error_deg, (res.scenario, s)
             assert s.overshoot_deg <= 0.2, (res.scenario, s)
         assert res.max_current_A <= I_MAX_A, res.scenario
 
