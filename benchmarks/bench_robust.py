@@ -10,7 +10,9 @@ Run:  python benchmarks/bench_robust.py [--draws 50] [--seed 0] [--json FILE] [-
 Prints per controller the worst settling, overshoot, current and speed excess over the limits
 (2 A, 150 rad/s) and the fallback samples, then the draws behind the worst settling and
 overshoot, and the share of scenario runs that meet 100 ms / 0.2 deg; then per step size
-(|step| <= 2 deg, above) how many of the steps settle later than 100 ms or overshoot 0.2 deg.
+(|step| <= 2 deg, above) how many of the steps settle later than 100 ms or overshoot 0.2 deg;
+then which deviations the misses follow: per plant deviation (sil.robust.DEVIATIONS) the runs
+that miss 100 ms / 0.2 deg among the draws in its lowest, middle and highest third.
 """
 
 from __future__ import annotations
@@ -24,9 +26,17 @@ from typing import Any
 from etcgen.config import load_params
 from etcgen.synthesis.controller import cached_synthesis
 from sil.bench import run_robust
-from sil.robust import N_CORNERS, describe_corner
+from sil.robust import (
+    DEVIATIONS,
+    N_CORNERS,
+    ROBUST_OVERSHOOT_DEG,
+    ROBUST_SETTLE_MS,
+    describe_corner,
+    deviation_thirds,
+    misses_robust_bound,
+)
 
-SETTLE_MS, OVERSHOOT_DEG = 100.0, 0.2  # Sec. II-A demand 1; the issue's overshoot bound
+SETTLE_MS, OVERSHOOT_DEG = ROBUST_SETTLE_MS, ROBUST_OVERSHOOT_DEG
 SMALL_STEP_DEG = 2.0  # the small-step class of the per-step breakdown
 
 
@@ -41,6 +51,17 @@ def step_breakdown(rows: list[dict[str, Any]], controller: str) -> str:
         over = sum(s["overshoot_deg"] > OVERSHOOT_DEG for s in cls)
         out.append(f"{label}: {len(cls)} steps, {slow} slow, {over} overshoot")
     return "; ".join(out)
+
+
+def deviation_table(rows: list[dict[str, Any]], controllers: list[str]) -> str:
+    """``deviation_thirds`` of each controller as a table, one line per deviation."""
+    head = f"{'deviation':<14}" + "".join(f" {c + ' low / mid / high':>26}" for c in controllers)
+    thirds = {c: deviation_thirds(rows, c) for c in controllers}
+    lines = [head]
+    for name in DEVIATIONS:
+        cells = [" / ".join(f"{m}/{n}" for m, n in thirds[c][name]) for c in controllers]
+        lines.append(f"{name:<14}" + "".join(f" {cell:>26}" for cell in cells))
+    return "\n".join(lines)
 
 
 def corner_table(rows: list[dict[str, Any]]) -> str:
@@ -85,10 +106,7 @@ def main() -> None:
     print(f"{n} {kind} x 3 scenarios x 2 controllers in {secs:.0f} s")
     for name, w in rob["worst"].items():
         rows = [r for r in rob["rows"] if r["controller"] == name]
-        ok = sum(
-            r["worst_settling_ms"] <= SETTLE_MS and r["worst_overshoot_deg"] <= OVERSHOOT_DEG
-            for r in rows
-        )
+        ok = sum(not misses_robust_bound(r) for r in rows)
         slow = max(rows, key=lambda r: r["worst_settling_ms"])
         over = max(rows, key=lambda r: r["worst_overshoot_deg"])
         print(
@@ -103,6 +121,9 @@ def main() -> None:
         print(f"{name} per step: {step_breakdown(rob['rows'], name)}")
     if args.corners:
         print(corner_table(rob["rows"]))
+    else:
+        print("runs missing 100 ms / 0.2 deg by the third of each plant deviation:")
+        print(deviation_table(rob["rows"], list(rob["worst"])))
     if args.json:
         Path(args.json).write_text(json.dumps(rob, indent=1) + "\n")
 

@@ -294,7 +294,7 @@ def run_robust(
     the plants are the first N of the 16 corners of the motor box (``sil.robust.corner_plant``)
     instead of draws, the load steps drawn as for the draws. Returns the worst figures per
     controller and the per-plant rows."""
-    from sil.robust import corner_plant, draw_load, draw_plant
+    from sil.robust import corner_plant, draw_load, draw_plant, plant_deviation
     from sil.scenarios import SCENARIOS
 
     ctrl = robust_controllers(controllers, art, params)
@@ -307,7 +307,9 @@ def run_robust(
             for name, c in ctrl.items():
                 res = run_one(name, c, sc, params, plant, None, m_L, ROBUST_LOAD_AT_S)
                 s = res.summary()
-                rows.append({"draw": i, "m_L_Nm": m_L, **s})
+                rows.append(
+                    {"draw": i, "m_L_Nm": m_L, "plant": plant_deviation(params, plant), **s}
+                )
     worst: dict[str, Any] = {}
     lim = params.limits
     for name in ctrl:

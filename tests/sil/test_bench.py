@@ -13,7 +13,16 @@ from etcgen.config import ThrottleParams, load_params
 from sil.harness import Record, run
 from sil.metrics import step_metrics
 from sil.pid import D4_RATIO, PidController, damping_optimum
-from sil.robust import N_CORNERS, REL_MOTOR, corner_plant, describe_corner, draw_plant
+from sil.robust import (
+    DEVIATIONS,
+    N_CORNERS,
+    REL_MOTOR,
+    corner_plant,
+    describe_corner,
+    deviation_thirds,
+    draw_plant,
+    plant_deviation,
+)
 from sil.scenarios import LEAD_S, SCENARIOS, select
 
 P = load_params()
@@ -153,6 +162,49 @@ def test_plant_draws_stay_in_the_box_and_return_to_limp_home() -> None:
         assert min(q.spring.above_preload_Nm, q.spring.below_preload_Nm) > q.friction.M_C_Nm
         assert abs(q.spring.theta_LH_deg - P.spring.theta_LH_deg) <= 0.2
     assert draw_plant(P, 7) == draw_plant(P, 7) and draw_plant(P, 7) != draw_plant(P, 8)
+
+
+def test_plant_deviation_reports_the_drawn_factors() -> None:
+    """The design against itself deviates nowhere; a corner's motor factors are its +-20 %."""
+    assert plant_deviation(P, P) == {n: (0.0 if n == "theta_LH_deg" else 1.0) for n in DEVIATIONS}
+    d = plant_deviation(P, corner_plant(P, 0b0101))  # J+, K-, R_a+, M_C-
+    expected = [1 + REL_MOTOR, 1 - REL_MOTOR, 1 + REL_MOTOR, 1 - REL_MOTOR]
+    assert [d["J"], d["K"], d["R_a"], d["M_C"]] == pytest.approx(expected)
+    q = draw_plant(P, 3)
+    assert d != plant_deviation(P, q)
+    assert plant_deviation(P, q)["theta_LH_deg"] == pytest.approx(
+        q.spring.theta_LH_deg - P.spring.theta_LH_deg
+    )
+
+
+def test_deviation_thirds_name_the_parameter_the_misses_follow() -> None:
+    """Nine draws of two runs each: both runs of the three highest-J draws overshoot 0.2 deg and
+    one run at middle J settles after 100 ms. The J thirds count the missing runs 0, 1 and 6 of
+    6; M_C, drawn independently of J, spreads the same 7 over its thirds; a controller is
+    judged on its own rows only."""
+    rows = []
+    for d in range(9):
+        plant = {n: 1.0 for n in DEVIATIONS} | {
+            "J": 0.8 + 0.05 * d,
+            "M_C": 1.2 - 0.05 * ((d * 4) % 9),
+        }
+        for sc in ("a", "b"):
+            heavy = d >= 6
+            slow = d == 4 and sc == "a"
+            rows.append(
+                {
+                    "draw": d,
+                    "controller": "tom",
+                    "plant": plant,
+                    "worst_settling_ms": 150.0 if slow else 60.0,
+                    "worst_overshoot_deg": 0.3 if heavy else 0.05,
+                }
+            )
+    rows.append({**rows[0], "controller": "pid", "worst_overshoot_deg": 1.0})
+    t = deviation_thirds(rows, "tom")
+    assert t["J"] == [(0, 6), (1, 6), (6, 6)]
+    assert sum(m for m, _ in t["M_C"]) == 7 and max(m for m, _ in t["M_C"]) < 6
+    assert deviation_thirds(rows, "pid")["J"] == [(0, 0), (0, 0), (1, 1)]
 
 
 def test_corner_plants_are_the_16_corners_of_the_motor_box() -> None:

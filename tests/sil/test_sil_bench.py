@@ -15,6 +15,7 @@ from etcgen.synthesis.artifact import ControllerArtifact
 from sil.bench import RunResult, make_controllers, run_bench, run_one, run_robust
 from sil.metrics import STEP_LIMITS, StepMetrics
 from sil.random_refs import random_reference
+from sil.robust import misses_robust_bound
 from sil.scenarios import BEYOND_PAPER, SCENARIOS, Scenario, select
 
 I_MAX_A, W_MAX = 2.0, 150.0  # the true plant's limits (paper Sec. II)
@@ -205,7 +206,7 @@ def test_robustness_three_plants_limits(robust: dict) -> None:
 @pytest.mark.xfail(strict=True, reason=KNOWN_GAP + "; overshoot up to 0.40 deg on drawn plants")
 def test_robustness_three_plants_settling(robust: dict) -> None:
     w = robust["worst"]["tom"]
-    assert w["worst_settling_ms"] <= 100.0 and w["worst_overshoot_deg"] <= 0.2, w
+    assert not misses_robust_bound(w), w  # 100 ms, 0.2 deg
 
 
 def test_sil_command_json(default_artifact: ControllerArtifact) -> None:
