@@ -31,6 +31,8 @@ def fallback_constants(p: ThrottleParams) -> dict[str, float]:
         "fb_approach": 1.0 / fb.APPROACH_T,
         "rad_per_deg": 1.0 / p.deg_per_motor_rad,
         "j_kt_t": m.J_kg_m2 / (m.K_t_Nm_per_A * fb.SPEED_LOOP_T),
+        "fb_i_brake": fb.BRAKE_CURRENT_SHARE * p.design.i_a_max_A,
+        "j_kt_t_brake": m.J_kg_m2 / (m.K_t_Nm_per_A * p.T),
         "inv_kt": 1.0 / m.K_t_Nm_per_A,
         "m_c": fr.M_C_Nm,
         "r_a": m.R_a_ohm,

@@ -97,3 +97,30 @@ def test_fallback_brings_the_plate_to_the_reference_within_limits(theta0: float,
     assert abs(th[-1] - r) <= 0.5
     overshoot = np.max((th - r) * np.sign(r - theta0))
     assert overshoot <= 0.3
+
+
+@pytest.mark.parametrize(("theta0", "sign"), [(20.0, 1.0), (60.0, 1.0), (90.0, -1.0), (40.0, -1.0)])
+def test_fallback_stops_a_fast_plate_short_of_the_reference(theta0: float, sign: float) -> None:
+    """The law lost a fast move (a plant off the model near the speed limit): the plate runs at
+    over 130 rad/s towards a reference 0.8 of the braking distance that the design current gives
+    against the largest spring torque and Coulomb friction on the way (the back EMF and the
+    spring's help make the true distance shorter). The fallback brakes at the design current
+    with a deadbeat speed loop: no overshoot beyond 0.1 deg, the current within the design
+    limit. (Braking like the two-sample loop at 0.8 of the current overshot 0.55-1.02 deg.)"""
+    m = P.motor
+    plant = ThrottlePlant(P)
+    plant.reset_at_rest(theta0)
+    while abs(plant.omega_rad_s) < 130.0:  # a current-limited acceleration (1.5 A, eq. 8)
+        plant.step((m.R_a_ohm * sign * 1.5 + m.K_v_V_s_per_rad * plant.omega_rad_s) / m.K_ch)
+    th, w = plant.theta_deg, plant.omega_rad_s
+    spring = max(abs(P.spring_torque(th + sign * d)) for d in np.linspace(0.0, 6.0, 61))
+    decel = (m.K_t_Nm_per_A * P.design.i_a_max_A - spring - P.friction.M_C_Nm) / m.J_kg_m2
+    r = th + sign * 0.8 * w * w / (2.0 * decel) * P.deg_per_motor_rad
+    u, thetas = 0.0, []
+    for _ in range(100):
+        u = fallback_voltage(P, plant.omega_rad_s, plant.theta_deg, r, u)
+        tr = plant.step(u)
+        assert tr.max_abs_current_A <= P.design.i_a_max_A
+        thetas.append(plant.theta_deg)
+    assert np.max((np.array(thetas) - r) * sign) <= 0.1
+    assert abs(thetas[-1] - r) <= 0.5
