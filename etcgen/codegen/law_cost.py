@@ -60,9 +60,13 @@ class LawCosts:
 #: price the static bound of the manifest and are the work units of the budget
 #: (``firmware.law_work_budget``) that the emitted C counts. The worst-case file of
 #: `etcgen pil` fits them again on its own firmware and prices the budget at the largest
-#: ratio of a fitted cost to its unit.
+#: ratio of a fitted cost to its unit. The fixed part (not a work unit: the C code charges
+#: none for it) is raised from the fit's 309 to 427 so that the costs bound every one of the
+#: 2 244 etc_law calls of bench_pil's full state set (a facet_in call measured 27 720
+#: instructions against 27 602 at 309); below that, the worst-case report falls back to the
+#: fit (fixed 639) and prices the budget bound over 0.4 ms.
 DEFAULT_COSTS = LawCosts(
-    fixed=309, sets=0, nodes=20, candidates=32, coords=10, box_pass=61, rows=79
+    fixed=427, sets=0, nodes=20, candidates=32, coords=10, box_pass=61, rows=79
 )
 
 
