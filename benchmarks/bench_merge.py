@@ -3,7 +3,7 @@ dropping covered ones, fewer switches)").
 
 Two regions H_a, H_b of one level can be replaced by one exactly when their union is convex: the
 envelope of the pair (the rows of each that hold on the other) then equals the union
-(Bemporad, Fukuda & Torrisi 2001; ``etcgen.geometry.envelope`` and the exact ``covers`` test).
+(Bemporad, Fukuda & Torrisi 2001; ``etcgen.geometry.convex_union``).
 For every level of the default artifact, this counts the pairs whose bounding boxes meet and
 those of them with a convex union, among the regions of the same augmented dynamics (a merged
 region keeps its dynamics' cell test) or, with ``--any-dynamics``, among all regions of the
@@ -24,22 +24,12 @@ from itertools import combinations
 import numpy as np
 
 from etcgen.config import load_params
-from etcgen.geometry import Polytope, covers, envelope
+from etcgen.geometry import boxes_meet, convex_union
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.controller import cached_synthesis
 
 #: Slack of the bounding-box overlap test (internal units).
 BOX_TOL = 1e-9
-
-
-def boxes_meet(p: Polytope, q: Polytope) -> bool:
-    (lo1, hi1), (lo2, hi2) = p.bounding_box(), q.bounding_box()
-    return bool(np.all(np.maximum(lo1, lo2) <= np.minimum(hi1, hi2) + BOX_TOL))
-
-
-def convex_union(p: Polytope, q: Polytope) -> bool:
-    """Whether p ∪ q is convex: its envelope is covered by the pair (exact, LP based)."""
-    return covers(envelope(p, q), [p, q])
 
 
 def level_counts(art: ControllerArtifact, z: int, any_dynamics: bool) -> tuple[int, int, int, int]:
@@ -52,7 +42,7 @@ def level_counts(art: ControllerArtifact, z: int, any_dynamics: bool) -> tuple[i
     in_one: set[int] = set()
     for g in groups:
         for a, b in combinations(g.tolist(), 2):
-            if not boxes_meet(regions[a], regions[b]):
+            if not boxes_meet(regions[a], regions[b], BOX_TOL):
                 continue
             meeting += 1
             if convex_union(regions[a], regions[b]):

@@ -6,7 +6,8 @@ Public entry points:
   box, redundancy removal, affine preimage, Pontryagin difference with boxes,
   Fourier-Motzkin projection, interval queries and hit-and-run sampling.
 * :class:`PolytopeUnion`, :func:`covers`, :func:`difference`, :func:`remove_covered`,
-  :func:`merge_convex_pairs`, :func:`envelope` - unions and exact covering tests.
+  :func:`merge_convex_pairs`, :func:`envelope`, :func:`convex_union`, :func:`boxes_meet` -
+  unions and exact covering tests.
 * :func:`solve_lp`, :class:`ReusableLP`, :func:`lp_count`, :func:`reset_lp_count` - the
   Clarabel LP wrapper and its global LP counter.
 * :mod:`etcgen.geometry.tolerances` - every numerical tolerance, documented.
@@ -26,6 +27,8 @@ from .lp import (
 from .polytope import GeometryError, Polytope, box_support, intersect_all, propagate_box
 from .union import (
     PolytopeUnion,
+    boxes_meet,
+    convex_union,
     covers,
     difference,
     envelope,
@@ -42,6 +45,8 @@ __all__ = [
     "PolytopeUnion",
     "ReusableLP",
     "box_support",
+    "boxes_meet",
+    "convex_union",
     "covers",
     "difference",
     "envelope",

@@ -52,6 +52,8 @@ _CONTAINS_CHUNK = 1 << 22
 
 __all__ = [
     "PolytopeUnion",
+    "boxes_meet",
+    "convex_union",
     "covers",
     "difference",
     "envelope",
@@ -489,10 +491,16 @@ def envelope(P: Polytope, Q: Polytope, tol: float = REDUNDANCY_TOL) -> Polytope:
     return Polytope._trusted(A, b).normalized()
 
 
-def _boxes_meet(p: Polytope, q: Polytope, tol: float) -> bool:
+def boxes_meet(p: Polytope, q: Polytope, tol: float = EMPTY_RADIUS_TOL) -> bool:
+    """Whether the bounding boxes of ``p`` and ``q`` overlap (within ``tol``)."""
     lo1, hi1 = p.bounding_box()
     lo2, hi2 = q.bounding_box()
     return bool(np.all(np.maximum(lo1, lo2) <= np.minimum(hi1, hi2) + tol))
+
+
+def convex_union(p: Polytope, q: Polytope, tol: float = EMPTY_RADIUS_TOL) -> bool:
+    """Whether ``p ∪ q`` is convex: its envelope is covered by the pair (exact, LP based)."""
+    return covers(envelope(p, q), [p, q], tol)
 
 
 def merge_convex_pairs(
@@ -512,10 +520,10 @@ def merge_convex_pairs(
         for i in range(len(members)):
             for j in range(i + 1, len(members)):
                 p, q = members[i], members[j]
-                if not _boxes_meet(p, q, tol):
+                if not boxes_meet(p, q, tol):
                     continue
                 env = envelope(p, q)
-                if covers(env, [p, q], tol):
+                if covers(env, [p, q], tol):  # the union is convex (see convex_union)
                     members[i] = env.minimal()
                     del members[j]
                     merged = True
