@@ -6,6 +6,7 @@ tests/sil/test_sil_bench.py; the issue's figure is N = 50.
 
 Run:  python benchmarks/bench_robust.py [--draws 50] [--seed 0] [--json FILE] [--config F]
       python benchmarks/bench_robust.py --corners   # the 16 corners of the motor box instead
+      python benchmarks/bench_robust.py --as-configured   # the file's estimator (default: no m_L)
 
 Prints per controller the worst settling, overshoot, current and speed excess over the limits
 (2 A, 150 rad/s) and the fallback samples, then the draws behind the worst settling and
@@ -95,12 +96,18 @@ def main() -> None:
         action="store_true",
         help=f"the {N_CORNERS} corners of the J, K, R_a, M_C box (+-20 %%) instead of draws",
     )
+    ap.add_argument(
+        "--as-configured",
+        action="store_true",
+        help="the time-optimal controller with the parameter file's estimator as it is "
+        "(the shipped default has no m_L state) instead of the m_L state on",
+    )
     args = ap.parse_args()
     p = load_params(args.config)
     art = cached_synthesis(p)[0]
     t0 = time.perf_counter()
     n = N_CORNERS if args.corners else args.draws
-    rob = run_robust(n, ["tom", "pid"], p, art, seed0=args.seed, corners=args.corners)
+    rob = run_robust(n, ["tom", "pid"], p, art, args.seed, args.corners, args.as_configured)
     secs = time.perf_counter() - t0
     kind = "corner plants" if args.corners else "draws"
     print(f"{n} {kind} x 3 scenarios x 2 controllers in {secs:.0f} s")

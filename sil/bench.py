@@ -271,13 +271,17 @@ def robust_params(params: ThrottleParams) -> ThrottleParams:
 
 
 def robust_controllers(
-    controllers: list[str], art: ControllerArtifact | None, params: ThrottleParams
+    controllers: list[str],
+    art: ControllerArtifact | None,
+    params: ThrottleParams,
+    as_configured: bool = False,
 ) -> dict[str, Any]:
+    """The controllers of the robustness runs: the time-optimal one with ``robust_params``,
+    or with the parameter file's own estimator if ``as_configured``."""
     ctrl: dict[str, Any] = {}
     for name in controllers:
-        ctrl.update(
-            make_controllers([name], art, robust_params(params) if name == "tom" else params)
-        )
+        tom = name == "tom" and not as_configured
+        ctrl.update(make_controllers([name], art, robust_params(params) if tom else params))
     return ctrl
 
 
@@ -288,16 +292,18 @@ def run_robust(
     art: ControllerArtifact | None,
     seed0: int = 0,
     corners: bool = False,
+    as_configured: bool = False,
 ) -> dict[str, Any]:
     """N seeded plant draws (``sil.robust``) with a +-20 % M_C load step each, on
-    ROBUST_SCENARIOS; the time-optimal controller runs with the m_L state on. With ``corners``
+    ROBUST_SCENARIOS; the time-optimal controller runs with the m_L state on (with
+    ``as_configured``: with the estimator of ``params`` as it is). With ``corners``
     the plants are the first N of the 16 corners of the motor box (``sil.robust.corner_plant``)
     instead of draws, the load steps drawn as for the draws. Returns the worst figures per
     controller and the per-plant rows."""
     from sil.robust import corner_plant, draw_load, draw_plant, plant_deviation
     from sil.scenarios import SCENARIOS
 
-    ctrl = robust_controllers(controllers, art, params)
+    ctrl = robust_controllers(controllers, art, params, as_configured)
     rows: list[dict[str, Any]] = []
     for i in range(n):
         plant = corner_plant(params, i) if corners else draw_plant(params, seed0 + i)
