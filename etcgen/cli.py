@@ -359,6 +359,27 @@ def _artifact(args: argparse.Namespace, p: ThrottleParams) -> Any:
     return art
 
 
+#: The parameter sections that describe the simulated plant (``--plant-config``).
+PLANT_SECTIONS = ("motor", "friction", "spring")
+
+
+def plant_note(p: ThrottleParams, plant: ThrottleParams | None) -> str | None:
+    """A note for a simulated plant off the design with the estimator's nominal tuning: without
+    the m_L state the time-optimal controller keeps far fewer robust runs in bound."""
+    if plant is None or p.ukf.load_state:
+        return None
+    d, q = p.to_dict(), plant.to_dict()
+    off = [f"[{s}]" for s in PLANT_SECTIONS if d[s] != q[s]]
+    if not off:
+        return None
+    return (
+        f"note: the simulated plant differs from the design in {', '.join(off)} and the "
+        "estimator has no load state (ukf.load_state = false, the nominal-plant tuning); "
+        "for a plant off the design set ukf.load_state = true (benchmarks/bench_robust.py "
+        "--draws 50: 115 of 150 runs within 100 ms / 0.2 deg with it, 54 without)"
+    )
+
+
 def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     from sil.bench import bench_table, run_bench
     from sil.scenarios import select
@@ -370,6 +391,9 @@ def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     p = _prefilter(p, args.prefilter)
     plant = load_params(args.plant_config) if args.plant_config else None
     names = ["tom", "pid"] if args.controller == "both" else [args.controller]
+    note = plant_note(p, plant) if "tom" in names else None
+    if note is not None:
+        print(note, file=sys.stderr)
     art = _artifact(args, p) if "tom" in names else None
     if args.robust < 0:
         raise ConfigError(f"--robust {args.robust}: a number of draws >= 0")

@@ -7,6 +7,8 @@ import dataclasses
 import json
 import subprocess
 import sys
+from importlib import resources
+from pathlib import Path
 
 import pytest
 
@@ -225,3 +227,29 @@ def test_sil_command_json(default_artifact: ControllerArtifact) -> None:
         text=True,
     )
     assert bad.returncode != 0 and "allowed" in bad.stderr
+
+
+def test_sil_notes_a_plant_off_the_design_without_the_load_state(
+    default_artifact: ControllerArtifact, tmp_path: Path
+) -> None:
+    """--plant-config off the design with the nominal estimator tuning: a note on stderr that
+    names the differing section and the setting; none with the m_L state on, none for a plant
+    file whose plant sections equal the design's."""
+    shipped = (resources.files("etcgen.data") / "throttle_default.toml").read_text()
+    assert "J_kg_m2 = 1.372e-6" in shipped and "load_state = false" in shipped
+    heavy = tmp_path / "heavy.toml"
+    heavy.write_text(shipped.replace("J_kg_m2 = 1.372e-6", "J_kg_m2 = 1.5e-6"))
+    with_m_l = tmp_path / "with_m_l.toml"
+    with_m_l.write_text(shipped.replace("load_state = false", "load_state = true"))
+    cmd = [sys.executable, "-m", "etcgen", "sil", "--scenario", "step02_below_lh"]
+    cmd += ["--controller", "tom", "--json"]
+
+    def stderr(*extra: str) -> str:
+        out = subprocess.run([*cmd, *extra], capture_output=True, text=True, check=True)
+        assert json.loads(out.stdout)["results"][0]["controller"] == "tom"
+        return out.stderr
+
+    noted = stderr("--plant-config", str(heavy))
+    assert "[motor]" in noted and "ukf.load_state = true" in noted
+    assert "ukf.load_state" not in stderr("--config", str(with_m_l), "--plant-config", str(heavy))
+    assert "ukf.load_state" not in stderr("--plant-config", str(with_m_l))  # same plant
