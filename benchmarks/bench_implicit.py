@@ -42,8 +42,10 @@ from numpy.typing import NDArray
 from etcgen.codegen.law_tables import row_store
 from etcgen.config import load_params
 from etcgen.geometry import Polytope
+from etcgen.geometry.tolerances import ELIM_ZERO_COEF
 from etcgen.synthesis.artifact import load
 from etcgen.synthesis.controller import DEFAULT_CACHE, cache_path
+from etcgen.synthesis.levels import INTERVAL_TOL
 from etcgen.verification.checks import Verifier
 
 Array = NDArray[np.float64]
@@ -51,8 +53,6 @@ ROOT = Path(__file__).resolve().parent.parent
 DEFAULT = cache_path(load_params(), ROOT / DEFAULT_CACHE)
 #: Byte estimate per stored row (5 int16 coefficients + a 32-bit constant) and per reference.
 ROW_BYTES, REF_BYTES = 5 * 2 + 4, 2
-#: A du coefficient below this is a state row; intervals may close by this much (volts).
-COEF_TOL, INTERVAL_TOL = 1e-12, 1e-9
 
 
 def project(rows: tuple[Array, Array]) -> tuple[Array, Array]:
@@ -75,24 +75,13 @@ class Targets:
     def any_interval(self, a: Array, B: Array, lo: float, hi: float) -> bool:
         """Some target holds a + B du for some du in [lo, hi]."""
         rhs, c = self.b - self.A @ a, self.A @ B
-        up, dn = c > COEF_TOL, c < -COEF_TOL
+        up, dn = c > ELIM_ZERO_COEF, c < -ELIM_ZERO_COEF
         LO, HI = np.full(self.n, lo), np.full(self.n, hi)
         np.minimum.at(HI, self.owner[up], rhs[up] / c[up])
         np.maximum.at(LO, self.owner[dn], rhs[dn] / c[dn])
         bad = np.zeros(self.n, dtype=bool)
         bad[self.owner[~(up | dn) & (rhs < -INTERVAL_TOL)]] = True
         return bool(np.any((LO <= HI + INTERVAL_TOL) & ~bad))
-
-
-def du_interval(A: Array, b: Array, x: Array) -> tuple[float, float] | None:
-    """The du interval of {du : A [x; du] <= b}, None if empty."""
-    rhs, a = b - A[:, :-1] @ x, A[:, -1]
-    up, dn = a > COEF_TOL, a < -COEF_TOL
-    if np.any(rhs[~(up | dn)] < -INTERVAL_TOL):
-        return None
-    hi = float(np.min(rhs[up] / a[up])) if up.any() else np.inf
-    lo = float(np.max(rhs[dn] / a[dn])) if dn.any() else -np.inf
-    return (lo, hi) if lo <= hi + INTERVAL_TOL else None
 
 
 class ImplicitLaw:
@@ -111,8 +100,8 @@ class ImplicitLaw:
 
     def level(self, x: Array) -> int:
         """Smallest z with a (dynamics, kept target of level z - 1) pair, -1 if none."""
-        cells = [(d, du_interval(d.D.A, d.D.b, x)) for d in self.dyn]
-        act = [(d, iv) for d, iv in cells if iv is not None]
+        cells = [(d, d.D.interval(x[None, :])) for d in self.dyn]
+        act = [(d, (lo[0], hi[0])) for d, (lo, hi) in cells if lo[0] <= hi[0] + INTERVAL_TOL]
         for z in range(1, self.levels + 1):
             T = self.targets[z - 1]
             if any(T.any_interval(d.A @ x + d.f, d.B, lo, hi) for d, (lo, hi) in act):

@@ -375,8 +375,8 @@ def plant_note(p: ThrottleParams, plant: ThrottleParams | None) -> str | None:
     return (
         f"note: the simulated plant differs from the design in {', '.join(off)} and the "
         "estimator has no load state (ukf.load_state = false, the nominal-plant tuning); "
-        "for a plant off the design set ukf.load_state = true (benchmarks/bench_robust.py "
-        "--draws 50: 115 of 150 runs within 100 ms / 0.2 deg with it, 54 without)"
+        "for a plant off the design set ukf.load_state = true (the README's guide and "
+        "benchmarks/bench_robust.py --as-configured give the figures)"
     )
 
 
