@@ -23,6 +23,17 @@ design speed by a first-order speed loop: u is capped at the voltage whose curre
 J (omega_max - omega) / (K_t T_w) + M_C / K_t (plus the spring's holding voltage) would drive
 omega towards omega_max in T_w (symmetric for -omega_max). Without it the 15 deg stairs reached
 198 rad/s on the nominal plant (limit 150) and 253 rad/s on drawn plants.
+Braking curve (a proximate time-optimal servo): towards the reference that speed limit is
+lowered to sqrt(2 a d), the speed from which the plate stops over the distance d left to the
+reference (less what it covers in the speed loop's lag) at half the design current's
+deceleration. The I-PD alone brings a 15 deg step in at 55 rad/s with 1 deg to go, the integral
+wound up over the move: without the curve the nominal 15 deg stairs overshot 0.310 deg (u p2p
+415 mV in the following hold), the random references' > 2 deg steps up to 0.872 deg (41 of 109
+above 0.1 deg), and 169 of the 300 15 deg steps of 50 drawn plants overshot 0.2 deg; with it
+0.071 deg (2.6 mV), 0.190 deg (7 of 109) and 44 of 300. The price: the 1 deg step through LH
+settles in 110 instead of 85 ms (overshoot 0.084 instead of 0.299 deg). The current limit takes
+the tighter of the filtered and the last sample's speed: the curve's hard braking otherwise
+reached 2.02 A on a reversal of the random references.
 """
 
 from __future__ import annotations
@@ -41,6 +52,14 @@ FRICTION_COMP_SHARE = 0.5
 D4_RATIO = 0.4
 SPEED_LOOP_T = 0.01  # s, T_w of the speed limiter (two samples: the derivative lags ~1.5 T)
 DEAD_ZONE_QUANTA = 1.5  # friction compensation and integrator dead zone, in quanta
+#: The braking curve of the speed limit (etc_pid.c): the deceleration is this share of the one
+#: the design current gives the bare rotor, K_t i_max / J; the rest is the reserve for the spring
+#: (which pushes the plate on towards LH), the parameter spread and the speed loop's lag
+BRAKE_SHARE = 0.5
+BRAKE_LEAD_S = SPEED_LOOP_T + 0.005  # s: T_w plus one sample of the derivative's delay
+#: rad/s: the curve limits no lower, the linear PID brings the plate the rest of the way (the
+#: 2 deg squares settle in 70 ms with or without the curve)
+BRAKE_FLOOR_RAD_S = 30.0
 SETPOINT_WEIGHT = 0.0  # u_P = K_P (b r - theta): b = 0 is I-PD, no overshoot from the PID zeros
 
 
@@ -99,6 +118,9 @@ class PidController:
                 "omega_max_rad_s": p.design.omega_max_rad_s,
                 "speed_gain_A_per_rad_s": m.J_kg_m2 / (m.K_t_Nm_per_A * SPEED_LOOP_T),
                 "u_friction_full_V": p.friction.M_C_Nm * v_per_Nm,
+                "brake_decel_rad_s2": BRAKE_SHARE * p.design.i_a_max_A * m.K_t_Nm_per_A / m.J_kg_m2,
+                "brake_lead_s": BRAKE_LEAD_S,
+                "brake_floor_rad_s": BRAKE_FLOOR_RAD_S,
             },
         )
         self.state = self.ffi.new("etc_pid_state_t *")

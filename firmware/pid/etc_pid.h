@@ -1,10 +1,11 @@
 /* PID + feedforward baseline for the electronic throttle (Deur et al., IEEE TIA 40(3) 2004, the
  * paper's reference [3]): PID tuned by the damping optimum on the linearised plant, with a
  * setpoint weight on P and D on the measurement (fewer controller zeros: less overshoot), the
- * current limited through eq. (8), the speed limited by a first-order speed loop, friction
- * compensation (a share of M_C, sil/pid.py) times sign(e) with a dead zone, limp-home
- * compensation (the spring preload jump, sign of theta - theta_LH) and spring slope feedforward. Static memory, C99, no floats beyond
- * float32. All angles in degrees, voltages in volts, times in seconds. */
+ * current limited through eq. (8), the speed limited by a first-order speed loop (lowered to a
+ * braking curve towards the reference), friction compensation (a share of M_C, sil/pid.py)
+ * times sign(e) with a dead zone, limp-home compensation (the spring preload jump, sign of
+ * theta - theta_LH) and spring slope feedforward. Static memory, C99, no floats beyond float32.
+ * All angles in degrees, voltages in volts, times in seconds. */
 #ifndef ETC_PID_H
 #define ETC_PID_H
 
@@ -32,6 +33,10 @@ typedef struct etc_pid_params {
     float omega_max_rad_s; /* speed limit: the voltage is capped so |omega| approaches it */
     float speed_gain_A_per_rad_s; /* J / (K_t T_w): current per rad/s below the speed limit */
     float u_friction_full_V; /* M_C R_a / (K_t K_ch): holds a speed against Coulomb friction */
+    float brake_decel_rad_s2; /* braking curve: towards the reference |omega| is limited to
+                                 sqrt(2 a d), the speed the plate stops from at a over d */
+    float brake_lead_s;   /* d = |e| less the distance omega covers in this time */
+    float brake_floor_rad_s; /* the braking curve limits no lower than this */
 } etc_pid_params_t;
 
 typedef struct etc_pid_state {
