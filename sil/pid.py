@@ -26,14 +26,14 @@ omega towards omega_max in T_w (symmetric for -omega_max). Without it the 15 deg
 Braking curve (a proximate time-optimal servo): towards the reference that speed limit is
 lowered to sqrt(2 a d), the speed from which the plate stops over the distance d left to the
 reference (less what it covers in the speed loop's lag) at half the design current's
-deceleration. The I-PD alone brings a 15 deg step in at 55 rad/s with 1 deg to go, the integral
-wound up over the move: without the curve the nominal 15 deg stairs overshot 0.310 deg (u p2p
-415 mV in the following hold), the random references' > 2 deg steps up to 0.872 deg (41 of 109
-above 0.1 deg), and 169 of the 300 15 deg steps of 50 drawn plants overshot 0.2 deg; with it
-0.071 deg (2.6 mV), 0.190 deg (7 of 109) and 44 of 300. The price: the 1 deg step through LH
-settles in 110 instead of 85 ms (overshoot 0.084 instead of 0.299 deg). The current limit takes
-the tighter of the filtered and the last sample's speed: the curve's hard braking otherwise
-reached 2.02 A on a reversal of the random references.
+deceleration. The I-PD alone brings a 15 deg step in at 55-63 rad/s over its last degree, the
+integral wound up over the move: without the curve the nominal 15 deg stairs overshot
+0.310 deg (u p2p 415 mV in the following hold), the random references' > 2 deg steps up to
+0.872 deg (41 of 109 above 0.1 deg), and 169 of the 300 15 deg steps of 50 drawn plants
+overshot 0.2 deg; with it 0.071 deg (2.6 mV), 0.190 deg (7 of 109) and 44 of 300. The price:
+the 1 deg step through LH settles in 110 instead of 85 ms (overshoot 0.084 instead of
+0.299 deg). The current limit takes the tighter of the filtered and the last sample's speed:
+the curve's hard braking otherwise reached 2.02 A on a reversal of the random references.
 """
 
 from __future__ import annotations
