@@ -32,7 +32,8 @@ void etc_pid_init(const etc_pid_params_t *p, etc_pid_state_t *s, float theta_mea
 
 float etc_pid_step(const etc_pid_params_t *p, etc_pid_state_t *s, float theta_meas_deg,
                    float ref_deg) {
-    float e, a, d_raw, u_lin, u, omega, u_lo, u_hi, u_ff, u_w, u_emf, omega_raw, w_brake, w_up, w_dn;
+    float e, a, d_raw, u_lin, u, omega, omega_raw, u_lo, u_hi, u_ff, u_w, u_emf;
+    float w_brake, w_up, w_dn;
     if (!is_finite(theta_meas_deg) || !is_finite(ref_deg)) {
         return s->u_prev_V; /* NaN/inf input: hold the previous voltage, state untouched */
     }
