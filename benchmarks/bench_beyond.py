@@ -1,4 +1,4 @@
-"""SIL benchmark on references the paper and the issues do not name (sil/scenarios.py,
+"""SIL benchmark on references the paper and the issues do not name (etcgen/model/scenarios.py,
 ``BEYOND_PAPER``): 50-degree steps, 25/50-degree steps, a stop-to-stop move, 0.1-0.2 degree
 steps through limp-home and single-quantum steps, on the nominal plant, both controllers.
 
@@ -18,10 +18,10 @@ import json
 import time
 from pathlib import Path
 
+from etcgen.bench.sil import bench_table, run_bench
 from etcgen.config import load_params
+from etcgen.model.scenarios import BEYOND_PAPER
 from etcgen.synthesis.controller import cached_synthesis
-from sil.bench import bench_table, run_bench
-from sil.scenarios import BEYOND_PAPER
 
 
 def main() -> None:
@@ -32,7 +32,7 @@ def main() -> None:
     p = load_params(args.config)
     art = cached_synthesis(p)[0]
     t0 = time.perf_counter()
-    results = run_bench(list(BEYOND_PAPER.values()), ["tom", "pid"], p, art)
+    results = run_bench(list(BEYOND_PAPER.values()), ["optimal", "pid"], p, art)
     print(f"{len(BEYOND_PAPER)} scenarios x 2 controllers in {time.perf_counter() - t0:.0f} s")
     print(bench_table(results))
     print(f"\n{'scenario':<16} {'ctrl':<4} steps (size deg: settling ms / overshoot deg)")

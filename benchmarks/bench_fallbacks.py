@@ -1,7 +1,7 @@
 """Why the time-optimal controller falls back on the seeded random references (SIL issue, item 8:
 "no fallback with the prefilter on").
 
-Runs the generated etc_step (C, over cffi) on the random references of sil/random_refs.py and,
+Runs the generated etc_step (C, over cffi) on the random references (etcgen.bench.random_refs) and,
 for every sample that ends in the fallback (ETC_OUTSIDE), asks the bit-exact fixed-point law
 once more WITHOUT the work budget, for the law input the step used (r_f) and for the governed
 reference (etcgen/control/governor.py) at 0.5, 1 and 1.5 e_gov. Each fallback sample is then:
@@ -28,19 +28,20 @@ import time
 
 import numpy as np
 
+from etcgen.bench.random_refs import random_reference
+from etcgen.bench.sil import OptimalController, run_one, sources_for
 from etcgen.config import load_params
 from etcgen.control.governor import governor_step_deg
 from etcgen.control.step import ArtifactLaw
 from etcgen.synthesis.controller import cached_synthesis
-from sil.bench import ETC_OUTSIDE, TomController, run_one, sources_for
-from sil.random_refs import random_reference
+from etcgen.synthesis.law import OUTSIDE
 
 #: Governed distances tried, as shares of e_gov.
 GOVERNED_SHARES = (0.5, 1.0, 1.5)
 
 
-class LoggingTom(TomController):
-    """TomController that also keeps the law input and the last call's work of every sample."""
+class LoggingTom(OptimalController):
+    """OptimalController that also keeps the law input and the last call's work of every sample."""
 
     def init(self, theta_meas_deg: float) -> None:
         super().init(theta_meas_deg)
@@ -86,21 +87,21 @@ def main() -> None:
     p = load_params(args.config)
     art = cached_synthesis(p)[0]
     e_gov = governor_step_deg(art)
-    tom = LoggingTom(sources_for(art, p), p.design.m_f_scale)
+    optimal = LoggingTom(sources_for(art, p), p.design.m_f_scale)
     free = ArtifactLaw(art, "fixed", 0)  # the same fixed-point law, no work budget
     t0 = time.perf_counter()
     lines, classes = [], {"budget": 0, "nearer": 0, "outside": 0}
     for seed in range(args.first, args.first + args.seeds):
-        run_one("tom", tom, random_reference(p, seed), p)
-        for k in np.flatnonzero(np.array(tom.status) == ETC_OUTSIDE):
-            x = np.array(tom.xbar[k])
+        run_one("optimal", optimal, random_reference(p, seed), p)
+        for k in np.flatnonzero(np.array(optimal.status) == OUTSIDE):
+            x = np.array(optimal.xbar[k])
             levels = unbudgeted_levels(free, x, e_gov)
             cls = classify(levels, abs(x[4] - x[1]) > e_gov)
             classes[cls] += 1
             lines.append(
                 f"  seed {seed:3d} k {k:4d} {cls:7s}: omega^ {x[0]:7.1f} rad/s, theta^ "
                 f"{x[1]:6.2f} deg, r_f - theta^ {x[4] - x[1]:+6.2f} deg, u_prev {x[3]:+5.2f} V; "
-                f"work {tom.work[k]}; levels at r_f / {GOVERNED_SHARES} e_gov: {levels}"
+                f"work {optimal.work[k]}; levels at r_f / {GOVERNED_SHARES} e_gov: {levels}"
             )
     total = sum(classes.values())
     print(

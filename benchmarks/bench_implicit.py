@@ -39,10 +39,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.codegen.law_tables import row_store
 from etcgen.config import load_params
 from etcgen.geometry import Polytope
 from etcgen.geometry.tolerances import ELIM_ZERO_COEF
+from etcgen.law.tables import row_store
 from etcgen.synthesis.artifact import load
 from etcgen.synthesis.controller import DEFAULT_CACHE, cache_path
 from etcgen.synthesis.levels import INTERVAL_TOL

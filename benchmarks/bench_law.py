@@ -4,7 +4,7 @@ Run:  python benchmarks/bench_law.py [--controller FILE] [--numeric fixed|float]
                                      [--no-reference]
 
 Emits the controller into build/bench_law/<numeric>, then on N (default 100 000) states in the
-categories of etcgen.codegen.law_vectors:
+categories of etcgen.law.vectors:
 
 * back-to-back: the C law (standalone driver, -O2) against the bit-exact model, per category,
   and against the float reference law (level never lower, level differences on uniform in-set
@@ -30,13 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from etcgen.codegen.emit import emit, footprint_text
-from etcgen.codegen.law_model import LawModel
 from etcgen.codegen.law_runner import build_runner, run_states, time_states
-from etcgen.codegen.law_tables import build_tables
-from etcgen.codegen.law_vectors import CATEGORIES, law_states
 from etcgen.codegen.mcu import check, check_text, load_profiles
 from etcgen.config import load_params
+from etcgen.kit.emit import emit, footprint_text
+from etcgen.law.model import LawModel
+from etcgen.law.tables import build_tables
+from etcgen.law.vectors import CATEGORIES, law_states
 from etcgen.synthesis.artifact import ControllerArtifact, load
 from etcgen.synthesis.controller import DEFAULT_CACHE, cache_path
 from etcgen.synthesis.law import OUTSIDE, LawResult, ReferenceLaw

@@ -19,7 +19,7 @@ to 0.201 deg; with the paper's prefilter the oracle overshoots at most 0.014 deg
 most 0.089 deg (stairs15).
 
 ``--robust FILE`` re-runs, with the oracle, every run of the time-optimal controller that
-missed the robust bound (sil.robust.misses_robust_bound) in a bench_robust.py --json file,
+missed the robust bound (etcgen.bench.robust.misses_robust_bound) in a bench_robust.py --json file,
 and prints it next to the UKF's figures from the file: what the law does on that plant when the
 estimate is exact. Measured 2026-12-22 (default law, 50 draws): the oracle meets 100 ms /
 0.2 deg on 30 of the 35 runs the UKF misses (every 2 deg one); the 5 it misses too are 15 deg
@@ -39,16 +39,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from etcgen.bench.metrics import step_metrics
+from etcgen.bench.robust import draw_load, draw_plant, misses_robust_bound
+from etcgen.bench.sil import ROBUST_LOAD_AT_S, robust_params
 from etcgen.config import ThrottleParams, load_params
 from etcgen.control.step import StepController, artifact_step
 from etcgen.estimation.ukf import UpdateResult
+from etcgen.model.closed_loop import run
+from etcgen.model.plant import ThrottlePlant
+from etcgen.model.scenarios import SCENARIOS
 from etcgen.synthesis.controller import cached_synthesis
-from sil.bench import ROBUST_LOAD_AT_S, robust_params
-from sil.harness import run
-from sil.metrics import step_metrics
-from sil.plant import ThrottlePlant
-from sil.robust import draw_load, draw_plant, misses_robust_bound
-from sil.scenarios import SCENARIOS
 
 
 class OracleEstimator:
@@ -140,8 +140,10 @@ def one_robust(job: tuple[int, str]) -> tuple[float, float, str]:
 
 def robust_misses(path: Path, jobs: int) -> None:
     rows = json.loads(path.read_text())["rows"]
-    missed = [r for r in rows if r["controller"] == "tom" and misses_robust_bound(r)]
-    print(f"{len(missed)} runs of tom miss the robust bound in {path}; settling ms / overshoot deg")
+    missed = [r for r in rows if r["controller"] == "optimal" and misses_robust_bound(r)]
+    print(
+        f"{len(missed)} optimal runs miss the robust bound in {path}; settling ms / overshoot deg"
+    )
     fixed = 0
     with ProcessPoolExecutor(jobs) as ex:
         work = [(r["draw"], r["scenario"]) for r in missed]

@@ -11,7 +11,7 @@ instructions) runs
 * the adversarial states (near facets, level N, outside the covered set, the deepest sub-cell of
   every index leaf, box corners, NaN / inf / out of range) through etc_law and through etc_step
   (context set to the state), and bad sensor / reference inputs through etc_step;
-* per-operation costs fitted on those calls (``etcgen.codegen.law_cost``) and the static bound
+* per-operation costs fitted on those calls (``etcgen.law.cost``) and the static bound
   of etc_law priced with them (exact box depth; early exits certified over sub-cells);
 * an exact trace cross-check (one instruction per block) of the heaviest etc_law calls;
 * flash / RAM of the image and the controller objects, worst stack depth of etc_step;
@@ -27,11 +27,11 @@ import json
 import time
 from pathlib import Path
 
+from etcgen.bench.pil import AdversarialSizes, worst_case_report
+from etcgen.bench.sil import sources_for
 from etcgen.config import load_params
+from etcgen.model.scenarios import select
 from etcgen.synthesis.controller import cached_synthesis
-from sil.bench import sources_for
-from sil.pil import AdversarialSizes, worst_case_report
-from sil.scenarios import select
 
 
 def main() -> None:

@@ -12,8 +12,8 @@ import time
 import numpy as np
 
 from etcgen.config import load_params
-from sil.plant import ThrottlePlant
-from sil.validation import current_limited, hold_voltage
+from etcgen.model.plant import ThrottlePlant
+from etcgen.model.validation import current_limited, hold_voltage
 
 
 def main(sim_seconds: float = 100.0, seed: int = 0) -> None:

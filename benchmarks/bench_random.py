@@ -1,10 +1,10 @@
-"""SIL benchmark on the seeded random references (sil/random_refs.py; the SIL issue, item 8):
+"""SIL benchmark on the seeded random references (etcgen.bench.random_refs):
 many more seeds than CI runs (seeds 1-4 in tests/sil/test_sil_bench.py), nominal plant, the
-paper's prefilter, both controllers, judged by the issue's step bounds (sil.metrics.STEP_LIMITS:
+paper's prefilter, both controllers, judged by the step bounds (etcgen.bench.metrics.STEP_LIMITS:
 settling 55 ms up to 2 deg and 75 ms above, overshoot 0.1 deg, steady-state error 0.155 deg,
 u peak-to-peak 10 mV) and the plant's limits (2 A, 150 rad/s at every integration step).
 
-Run:  python benchmarks/bench_random.py [--seeds 40] [--first 1] [--controller tom|pid|both]
+Run:  python benchmarks/bench_random.py [--seeds 40] [--first 1] [--controller optimal|pid|both]
                                         [--config F] [--json FILE]
 
 Prints per controller and step class (<= 2 deg, above) the number of steps and how many miss
@@ -22,11 +22,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from etcgen.bench.metrics import STEP_LIMITS, StepMetrics
+from etcgen.bench.random_refs import random_reference
+from etcgen.bench.sil import CONTROLLERS, make_controllers, run_one
 from etcgen.config import load_params
 from etcgen.synthesis.controller import cached_synthesis
-from sil.bench import CONTROLLERS, ETC_OUTSIDE, make_controllers, run_one
-from sil.metrics import STEP_LIMITS, StepMetrics
-from sil.random_refs import random_reference
+from etcgen.synthesis.law import OUTSIDE
 
 BOUNDS = ("settling", "overshoot", "ss_error", "u_p2p")
 
@@ -57,7 +58,7 @@ def main() -> None:
         ap.error(f"--seeds must be at least 1, got {args.seeds}")
     p = load_params(args.config)
     names = list(CONTROLLERS) if args.controller == "both" else [args.controller]
-    art = cached_synthesis(p)[0] if "tom" in names else None
+    art = cached_synthesis(p)[0] if "optimal" in names else None
     ctrl = make_controllers(names, art, p)
     seeds = range(args.first, args.first + args.seeds)
     t0 = time.perf_counter()
@@ -68,7 +69,7 @@ def main() -> None:
         for seed in seeds:
             res = run_one(name, ctrl[name], random_reference(p, seed), p)
             steps += [(seed, s) for s in res.steps]
-            fallback += res.levels.get(ETC_OUTSIDE, 0)
+            fallback += res.levels.get(OUTSIDE, 0)
             i_max, w_max = max(i_max, res.max_current_A), max(w_max, res.max_omega_rad_s)
         small = [s for _, s in steps if STEP_LIMITS.is_small(s)]
         large = [s for _, s in steps if not STEP_LIMITS.is_small(s)]

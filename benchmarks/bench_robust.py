@@ -1,4 +1,4 @@
-"""Robustness benchmark of the SIL bench (issue 6): N seeded plant draws (sil/robust.py: +-20 %
+"""Robustness benchmark of the SIL bench: N seeded plant draws (etcgen.bench.robust: +-20 %
 on J, K_t = K_v, R_a, M_C; +-10 % on the spring torques; +-0.2 deg on theta_LH) with a
 +-20 % M_C load step each, on the 2-degree squares and stairs and the 15-degree stairs, both
 controllers (the time-optimal one with the m_L state on). CI runs N = 3 in
@@ -12,7 +12,7 @@ Prints per controller the worst settling, overshoot, current and speed excess ov
 (2 A, 150 rad/s) and the fallback samples, then the draws behind the worst settling and
 overshoot, and the share of scenario runs that meet 100 ms / 0.2 deg; then per step size
 (|step| <= 2 deg, above) how many of the steps settle later than 100 ms or overshoot 0.2 deg;
-then which deviations the misses follow: per plant deviation (sil.robust.DEVIATIONS) the runs
+then which deviations the misses follow: per plant deviation (robust.DEVIATIONS) the runs
 that miss 100 ms / 0.2 deg among the draws in its lowest, middle and highest third.
 """
 
@@ -24,10 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from etcgen.config import load_params
-from etcgen.synthesis.controller import cached_synthesis
-from sil.bench import run_robust
-from sil.robust import (
+from etcgen.bench.robust import (
     DEVIATIONS,
     N_CORNERS,
     ROBUST_OVERSHOOT_DEG,
@@ -36,6 +33,9 @@ from sil.robust import (
     deviation_thirds,
     misses_robust_bound,
 )
+from etcgen.bench.sil import run_robust
+from etcgen.config import load_params
+from etcgen.synthesis.controller import cached_synthesis
 
 SETTLE_MS, OVERSHOOT_DEG = ROBUST_SETTLE_MS, ROBUST_OVERSHOOT_DEG
 SMALL_STEP_DEG = 2.0  # the small-step class of the per-step breakdown
@@ -68,10 +68,10 @@ def deviation_table(rows: list[dict[str, Any]], controllers: list[str]) -> str:
 def corner_table(rows: list[dict[str, Any]]) -> str:
     """Per corner and controller, over the scenarios: the worst settling (ms) / overshoot (deg)
     / peak |i_a| (A) / peak |omega_m| (rad/s)."""
-    lines = [f"{'corner':<12} {'tom ms / deg / A / rad/s':>29} {'pid':>29}"]
+    lines = [f"{'corner':<12} {'optimal ms / deg / A / rad/s':>29} {'pid':>29}"]
     for i in range(N_CORNERS):
         cells = []
-        for name in ("tom", "pid"):
+        for name in ("optimal", "pid"):
             mine = [r for r in rows if r["draw"] == i and r["controller"] == name]
             if not mine:
                 break
@@ -107,7 +107,7 @@ def main() -> None:
     art = cached_synthesis(p)[0]
     t0 = time.perf_counter()
     n = N_CORNERS if args.corners else args.draws
-    rob = run_robust(n, ["tom", "pid"], p, art, args.seed, args.corners, args.as_configured)
+    rob = run_robust(n, ["optimal", "pid"], p, art, args.seed, args.corners, args.as_configured)
     secs = time.perf_counter() - t0
     kind = "corner plants" if args.corners else "draws"
     print(f"{n} {kind} x 3 scenarios x 2 controllers in {secs:.0f} s")

@@ -15,6 +15,7 @@ from typing import Any
 
 from etcgen import __version__
 from etcgen.config import ConfigError, ThrottleParams, load_params
+from etcgen.paths import firmware_dir
 from etcgen.synthesis.artifact import ArtifactError
 from etcgen.synthesis.controller import DEFAULT_CACHE
 
@@ -99,10 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--scenario",
         default="all",
-        help="scenario name (sil/scenarios.py), all (the paper's) or beyond (references no "
+        help="scenario name (etcgen.model.scenarios), all (the paper's) or beyond (references no "
         "issue names)",
     )
-    b.add_argument("--controller", choices=("tom", "pid", "both"), default="both")
+    b.add_argument("--controller", choices=("optimal", "pid", "both"), default="both")
     b.add_argument("--artifact", metavar="FILE", default=None, help="artifact (default: synth)")
     b.add_argument("--plant-config", metavar="FILE", default=None, help="simulated plant's file")
     b.add_argument("--prefilter", metavar="ALPHA|off", default=None, help="override the prefilter")
@@ -116,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
         const="all",
         default=None,
         metavar="CASE",
-        help="fault cases (sil/faults.py: outliers, noise, stuck_sensor, supply_drop, power_loss)",
+        help="fault cases: outliers, noise, stuck_sensor, supply_drop, power_loss",
     )
     _synthesis_options(b)
     b.set_defaults(func=cmd_sil)
@@ -124,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     f = sub.add_parser("pil", help="firmware-in-the-loop: the Cortex-M4F image under QEMU")
     _common(f)
     f.add_argument("--scenario", default="step1_through_lh", help="scenario name or all")
-    f.add_argument("--controller", choices=("tom", "pid", "both"), default="tom")
+    f.add_argument("--controller", choices=("optimal", "pid", "both"), default="optimal")
     f.add_argument("--artifact", metavar="FILE", default=None, help="artifact (default: synth)")
     f.add_argument("--out", metavar="DIR", default="build/pil", help="firmware build directory")
     f.add_argument(
@@ -139,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=400,
         metavar="N",
-        help="adversarial states per kind through etc_law and etc_step (tom)",
+        help="adversarial states per kind through etc_law and etc_step (optimal)",
     )
     f.add_argument(
         "--refine-nodes",
@@ -178,7 +179,9 @@ def _kit_parsers(sub: Any) -> None:
     r = sub.add_parser("misra", help="MISRA C:2012 report (cppcheck) of emitted sources, firmware")
     _common(r)
     r.add_argument("--sources", metavar="DIR", default="build/etc_sources", help="emitted dir")
-    r.add_argument("--firmware", metavar="DIR", default="firmware", help="hand-written C ('' none)")
+    r.add_argument(
+        "--firmware", metavar="DIR", default=None, help="hand-written C (default: shipped; '' none)"
+    )
     r.add_argument("--full", action="store_true", help="no table view of the large law tables")
     r.set_defaults(func=cmd_misra)
 
@@ -270,7 +273,7 @@ def _format_synth(out: dict[str, Any]) -> str:
 
 
 def cmd_emit(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
-    from etcgen.codegen.emit import emit, footprint_text
+    from etcgen.kit.emit import emit, footprint_text
     from etcgen.synthesis.artifact import load
     from etcgen.synthesis.controller import cached_synthesis
     from etcgen.synthesis.progress import Progress
@@ -381,8 +384,8 @@ def plant_note(p: ThrottleParams, plant: ThrottleParams | None) -> str | None:
 
 
 def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
-    from sil.bench import bench_table, run_bench
-    from sil.scenarios import select
+    from etcgen.bench.sil import bench_table, run_bench
+    from etcgen.model.scenarios import select
 
     try:
         scenarios = select(args.scenario)
@@ -390,17 +393,17 @@ def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
         raise ConfigError(f"--scenario: {exc.args[0]}") from exc
     p = _prefilter(p, args.prefilter)
     plant = load_params(args.plant_config) if args.plant_config else None
-    names = ["tom", "pid"] if args.controller == "both" else [args.controller]
-    note = plant_note(p, plant) if "tom" in names else None
+    names = ["optimal", "pid"] if args.controller == "both" else [args.controller]
+    note = plant_note(p, plant) if "optimal" in names else None
     if note is not None:
         print(note, file=sys.stderr)
-    art = _artifact(args, p) if "tom" in names else None
+    art = _artifact(args, p) if "optimal" in names else None
     if args.robust < 0:
         raise ConfigError(f"--robust {args.robust}: a number of draws >= 0")
     if args.faults:
         return _sil_faults(args, names, p, art)
     if args.robust:
-        from sil.bench import run_robust
+        from etcgen.bench.sil import run_robust
 
         rob = run_robust(args.robust, names, p, art)
         if not args.json:
@@ -418,7 +421,7 @@ def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
     if args.plot:
-        from sil.bench_plots import plot_scenario
+        from etcgen.bench.sil_plots import plot_scenario
 
         for sc in scenarios:
             plot_scenario([r for r in results if r.scenario == sc.name], Path(args.plot))
@@ -430,7 +433,7 @@ def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
 def _sil_faults(
     args: argparse.Namespace, names: list[str], p: ThrottleParams, art: Any
 ) -> dict[str, Any]:
-    from sil.faults import FAULTS, fault_table, run_faults
+    from etcgen.bench.faults import FAULTS, fault_table, run_faults
 
     cases = list(FAULTS) if args.faults == "all" else [args.faults]
     if cases[0] not in FAULTS:
@@ -442,7 +445,7 @@ def _sil_faults(
 
 
 def cmd_report(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
-    from sil.report import write_report
+    from etcgen.bench.report import write_report
 
     if args.robust < 0:
         raise ConfigError(f"--robust {args.robust}: a number of draws >= 0")
@@ -453,9 +456,9 @@ def cmd_report(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
 
 
 def cmd_pil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
-    from sil.bench import sources_for
-    from sil.pil import AdversarialSizes, run_pil, tools_available, worst_case_report
-    from sil.scenarios import select
+    from etcgen.bench.pil import AdversarialSizes, run_pil, tools_available, worst_case_report
+    from etcgen.bench.sil import sources_for
+    from etcgen.model.scenarios import select
 
     if not tools_available():
         raise ConfigError("arm-none-eabi-gcc / qemu-system-arm missing: run scripts/install.sh")
@@ -465,9 +468,9 @@ def cmd_pil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
         raise ConfigError(f"--scenario: {exc.args[0]}") from exc
     if args.adversarial < 1 or args.refine_nodes < 0:
         raise ConfigError("--adversarial must be >= 1 and --refine-nodes >= 0")
-    names = ["tom", "pid"] if args.controller == "both" else [args.controller]
+    names = ["optimal", "pid"] if args.controller == "both" else [args.controller]
     out: dict[str, Any] = {"runs": []}
-    if "tom" in names:
+    if "optimal" in names:
         art = _artifact(args, p)
         sizes = AdversarialSizes(other=args.adversarial, refine_nodes=args.refine_nodes)
         out = worst_case_report(p, art, sources_for(art, p), Path(args.out), scenarios, sizes)
@@ -613,7 +616,7 @@ def cmd_misra(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     src = _sources_dir(args.sources)
     if not misra.cppcheck_available():
         raise ConfigError("cppcheck is not installed")
-    fw = Path(args.firmware) if args.firmware else None
+    fw = firmware_dir() if args.firmware is None else Path(args.firmware) if args.firmware else None
     if fw is not None and not fw.is_dir():
         raise ConfigError(f"--firmware {fw}: no such directory")
     out = misra.write_report(src, fw, full=args.full)
@@ -631,7 +634,7 @@ def cmd_model(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     if not args.json:
         print(format_summary(out))
     if args.validate:
-        from sil.validation import format_validation, validate
+        from etcgen.model.validation import format_validation, validate
 
         if args.trajectories < 1:
             raise ConfigError(f"--trajectories = {args.trajectories}: must be at least 1")
@@ -640,7 +643,7 @@ def cmd_model(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
         if not args.json:
             print(format_validation(res))
     if args.plot:
-        from sil.plots import plot_model
+        from etcgen.model.plots import plot_model
 
         files = plot_model(p, model, Path(args.plot))
         out["plots"] = [str(f) for f in files]

@@ -1,7 +1,12 @@
 """Session fixtures shared across the suite: the DEFAULT controller, synthesised once per run.
 
 CI runs the full default synthesis once (cached under build/controllers, keyed by the parameter
-hash and the synthesis revision, so a re-run of the suite on the same checkout reuses it)."""
+hash and the synthesis revision, so a re-run of the suite on the same checkout reuses it).
+
+Test tiers: every test that needs the default synthesis (the ``default_artifact`` fixture, directly
+or through another fixture) is marked ``slow`` here, so ``pytest -m "not slow"`` is the fast tier
+for contributors (small configurations only); tests that are slow for another reason (QEMU,
+fuzzing, a MISRA run) carry ``@pytest.mark.slow`` themselves."""
 
 from __future__ import annotations
 
@@ -15,6 +20,14 @@ from etcgen.synthesis.controller import cached_synthesis, synthesize
 
 #: Worker processes for the default synthesis (CI has 2 cores).
 SYNTH_JOBS = 2
+#: Fixtures that need the full default synthesis: their tests belong to the slow tier.
+SLOW_FIXTURES = frozenset({"default_artifact"})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if SLOW_FIXTURES.intersection(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(scope="session")

@@ -12,19 +12,18 @@ from typing import Any
 
 import numpy as np
 
-from etcgen.codegen.law_cost import work_costs
-from etcgen.codegen.law_index import BOX_OFFSET, BOX_SHIFT, NP
-from etcgen.codegen.law_model import c_budget
-from etcgen.codegen.law_tables import (
-    ETC_BAD_INPUT,
-    ETC_OUTSIDE,
+from etcgen.codegen.render import render
+from etcgen.law.cost import work_costs
+from etcgen.law.index import BOX_OFFSET, BOX_SHIFT, NP
+from etcgen.law.model import c_budget
+from etcgen.law.tables import (
     KIND_LOWER,
     KIND_UPPER,
     PACKED_C_WIDTH,
     LawTables,
 )
-from etcgen.codegen.render import render
 from etcgen.synthesis.artifact import ControllerArtifact
+from etcgen.synthesis.law import BAD_INPUT, OUTSIDE
 
 #: The row kind sits in the top 2 bits of etc_hp_ksh.
 KIND_SHIFT = 6
@@ -238,8 +237,8 @@ def _context(
         "hyperplanes": int(t.store.rows.shape[0]),
         "n_sets": len(t.index.sets),
         "n_p": NP,
-        "outside": ETC_OUTSIDE,
-        "bad_input": ETC_BAD_INPUT,
+        "outside": OUTSIDE,
+        "bad_input": BAD_INPUT,
         "in_lo": [float(v) for v in q.lo],
         "in_hi": [float(v) for v in q.hi],
         "in_mul": [float(np.ldexp(1.0, int(e))) for e in q.exp],

@@ -31,22 +31,20 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.codegen.law_model import LawModel, c_budget
-from etcgen.codegen.law_tables import build_tables
 from etcgen.config import ThrottleParams, stored_params
 from etcgen.control.fallback import armature_current, fallback_voltage, voltage_for_current
 from etcgen.control.governor import governed_reference, governor_step_deg
 from etcgen.control.prefilter import Prefilter
 from etcgen.estimation.ukf import ThrottleUKF
+from etcgen.law.model import LawModel, c_budget
+from etcgen.law.tables import build_tables
 from etcgen.synthesis.artifact import ControllerArtifact
-from etcgen.synthesis.law import ReferenceLaw
+from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, ReferenceLaw
 
 Array = NDArray[np.float64]
 #: A law maps xbar (SI + degrees) to (du_volt, status): status >= 0 the level used, else
 #: OUTSIDE / BAD_INPUT (the codes of the C API).
 Law = Callable[[Array], tuple[float, int]]
-OUTSIDE = -1
-BAD_INPUT = -2
 
 
 @dataclass(frozen=True)
@@ -158,7 +156,7 @@ class ControlStep:
 
 
 class StepController:
-    """A ControlStep as the SIL harness's Controller (``sil.harness``): the voltage only."""
+    """A ControlStep as the closed loop's Controller (``model.closed_loop``): the voltage only."""
 
     def __init__(self, step: ControlStep) -> None:
         self.s = step

@@ -163,7 +163,7 @@ def law_seeds(src: Path, art: ControllerArtifact | None, n_max: int = 400) -> li
     lo, hi = law_box(src)
     states: list[np.ndarray] = []
     if art is not None:
-        from etcgen.codegen.law_vectors import facet_states
+        from etcgen.law.vectors import facet_states
         from etcgen.synthesis.augmented import NXB
 
         rng = np.random.default_rng(0)

@@ -43,7 +43,6 @@ OPTIONS = ["--addon=misra", "--std=c99", "--language=c", "--platform=unix32", "-
 TEMPLATE = "{file}\t{line}\t{column}\t{severity}\t{id}\t{message}"
 MISRA_ID = "misra-c2012-"
 IGNORED = ("missingIncludeSystem", "checkersReport")
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @dataclass(frozen=True)

@@ -16,12 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from etcgen.codegen.law_runner import STRICT as STRICT_FLAGS
-from etcgen.codegen.law_tables import LawTables
-from etcgen.codegen.law_vectors import CATEGORIES
 from etcgen.codegen.render import c_float, render
 from etcgen.config import ThrottleParams
 from etcgen.control.prefilter import Prefilter
 from etcgen.kit import vectors as vec
+from etcgen.law.tables import LawTables
+from etcgen.law.vectors import CATEGORIES
+from etcgen.paths import firmware_dir
 from etcgen.synthesis.artifact import ControllerArtifact
 
 TESTS_DIR = "tests"
@@ -38,7 +39,7 @@ KIT_FILES = (
     QEMU_MAIN,
     "coverage.md",
 )
-FIRMWARE = Path(__file__).resolve().parents[2] / "firmware"
+FIRMWARE = firmware_dir()
 ARM_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 QEMU_TIMEOUT_S = 600.0
 

@@ -2,11 +2,11 @@
 
 Two kinds (issue 8, item 1):
 
-* **etc_law vectors**: the state categories of :mod:`etcgen.codegen.law_vectors` (region
+* **etc_law vectors**: the state categories of :mod:`etcgen.law.vectors` (region
   Chebyshev centres, points just inside / outside facets, hit-and-run states of every region,
   out-of-domain and NaN/inf states), rounded to float32 as the C receives them. The expected
   (status, region, du) is the bit-exact Python model of the emitted tables
-  (:class:`etcgen.codegen.law_model.LawModel`); the float reference law's level is stored too,
+  (:class:`etcgen.law.model.LawModel`); the float reference law's level is stored too,
   so that the C runner also checks the refinement (C level never below the reference's, equal
   on most in-set states).
 * **etc_step sequences**: (theta_meas, r) recorded from closed-loop runs of the Python
@@ -30,11 +30,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.codegen.law_model import LawModel, c_budget
-from etcgen.codegen.law_tables import LawTables
-from etcgen.codegen.law_vectors import CATEGORIES, law_states
 from etcgen.config import ThrottleParams
 from etcgen.control.step import ControlStep, StepController, artifact_step
+from etcgen.law.model import LawModel, c_budget
+from etcgen.law.tables import LawTables
+from etcgen.law.vectors import CATEGORIES, law_states
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.law import BAD_INPUT, ReferenceLaw
 
@@ -68,7 +68,7 @@ BUDGET_BETWEEN_SETS = 20
 #: move under full voltage), so the filter gates them out and predicts open loop, where the
 #: float32 C and the float64 reference drift apart without a measurement to pull them back.
 CONTRACT_ONLY = ("meas_beyond_travel", "far_ref_from_rest", "far_ref_from_lh")
-#: scenarios recorded in closed loop (sil/scenarios.py), the base of the fault sequences
+#: scenarios recorded in closed loop (etcgen/model/scenarios.py), the base of the fault sequences
 SEQUENCE_SCENARIOS = (
     "square2_below_lh",
     "step1_through_lh",
@@ -286,8 +286,8 @@ def step_sequences(
     """Closed-loop recordings of ``scenarios`` and the fault sequences of the recordings named
     in ``with_faults``, replayed in order by one Python step (as the C runner replays them
     with one context)."""
-    from sil.harness import run
-    from sil.scenarios import SCENARIOS
+    from etcgen.model.closed_loop import run
+    from etcgen.model.scenarios import SCENARIOS
 
     s = artifact_step(art, numeric, p)
     inputs: list[Inputs] = []

@@ -30,7 +30,9 @@ from etcgen.synthesis.artifact import ControllerArtifact
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-#: Status codes, equal to the C API's ETC_OUTSIDE and ETC_BAD_INPUT.
+#: The status codes of the law and the step, here and in the C API (ETC_OUTSIDE, ETC_BAD_INPUT;
+#: the generated header takes them from these): no level answers, or the input is not finite
+#: or outside the box. A status >= 0 is the level used.
 OUTSIDE = -1
 BAD_INPUT = -2
 #: Points tested per block when checking the cells (memory ~ block x cell rows).

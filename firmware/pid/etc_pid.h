@@ -2,7 +2,7 @@
  * paper's reference [3]): PID tuned by the damping optimum on the linearised plant, with a
  * setpoint weight on P and D on the measurement (fewer controller zeros: less overshoot), the
  * current limited through eq. (8), the speed limited by a first-order speed loop (lowered to a
- * braking curve towards the reference), friction compensation (a share of M_C, sil/pid.py)
+ * braking curve towards the reference), friction compensation (a share of M_C, etcgen/bench/pid.py)
  * times sign(e) with a dead zone, limp-home compensation (the spring preload jump, sign of
  * theta - theta_LH) and spring slope feedforward. Static memory, C99, no floats beyond float32.
  * All angles in degrees, voltages in volts, times in seconds. */

@@ -39,7 +39,7 @@ extern const etc_pid_params_t etc_pil_pid_params;
 static etc_pid_state_t pid;
 static etc_ukf_t ukf;
 #ifdef ETC_PIL_TOM
-static etc_ctx_t tom;
+static etc_ctx_t optimal;
 #endif
 
 static uint8_t rx(void) {
@@ -119,7 +119,7 @@ static void do_step(const uint8_t *payload, uint8_t cmd) {
         etc_ukf_predict(&ukf, u);
     } else {
 #ifdef ETC_PIL_TOM
-        status = etc_step(&tom, theta, ref, &u);
+        status = etc_step(&optimal, theta, ref, &u);
 #else
         status = 0;
 #endif
@@ -146,15 +146,15 @@ static void do_state_step(const uint8_t *payload) {
     float theta = get_f32(payload + 20), ref = get_f32(payload + 24), u = 0.0f;
     int32_t j, status;
     uint32_t ticks;
-    etc_init(&tom, theta);
+    etc_init(&optimal, theta);
     for (j = 0; j < 3; ++j) {
-        tom.ukf.z[j] = get_f32(payload + 4 * j);
+        optimal.ukf.z[j] = get_f32(payload + 4 * j);
     }
-    tom.u_law = get_f32(payload + 12);
-    tom.u_total = tom.u_law;
-    tom.r_f = get_f32(payload + 16);
+    optimal.u_law = get_f32(payload + 12);
+    optimal.u_total = optimal.u_law;
+    optimal.r_f = get_f32(payload + 16);
     tic();
-    status = etc_step(&tom, theta, ref, &u);
+    status = etc_step(&optimal, theta, ref, &u);
     ticks = toc();
     send_result(0x06u, u, status, ticks);
 }
@@ -206,7 +206,7 @@ int main(void) {
             do_step(buf + 1, 0x02u);
 #ifdef ETC_PIL_TOM
         } else if (buf[0] == 0x03u && len == 5) {
-            etc_init(&tom, get_f32(buf + 1));
+            etc_init(&optimal, get_f32(buf + 1));
             send(0x03u, buf + 1, 4u);
         } else if (buf[0] == 0x04u && len == 9) {
             do_step(buf + 1, 0x04u);

@@ -10,13 +10,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from etcgen.codegen.emit import emit
-from etcgen.codegen.law_model import LawModel
-from etcgen.codegen.law_tables import LawTables, build_tables
-from etcgen.codegen.law_vectors import law_states
+from etcgen.bench.cbuild import build_shared, load
+from etcgen.kit.emit import emit
+from etcgen.law.model import LawModel
+from etcgen.law.tables import LawTables, build_tables
+from etcgen.law.vectors import law_states
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.law import LawResult
-from sil.cbuild import build_shared, load
 
 
 @dataclass
@@ -69,7 +69,7 @@ def float_law(
 
 @pytest.fixture(scope="session")
 def states(small_artifact: ControllerArtifact) -> dict[str, np.ndarray]:
-    """~10 000 states in the categories of etcgen.codegen.law_vectors."""
+    """~10 000 states in the categories of etcgen.law.vectors."""
     return law_states(small_artifact, np.random.default_rng(4), per_region=60, n_other=1500)
 
 
@@ -88,7 +88,7 @@ def assert_refines_reference(
     did not stop (``truncated``), every C du feasible (Sec. IV-A constraints, successor in the
     level z-1 set, X^I for z <= 1). Returns the share of uniform in-set states whose level the
     budget changed (stopped before the search found the reference's level)."""
-    from etcgen.codegen.law_vectors import CATEGORIES
+    from etcgen.law.vectors import CATEGORIES
     from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, ReferenceLaw
     from etcgen.verification.checks import Verifier
 

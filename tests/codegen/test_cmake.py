@@ -10,11 +10,12 @@ from pathlib import Path
 
 import pytest
 
+from etcgen.bench.cbuild import load
 from etcgen.codegen.render import write_files
 from etcgen.codegen.ukf_c import ukf_sources
 from etcgen.config import load_params
-from sil.cbuild import ROOT, load
 
+ROOT = Path(__file__).resolve().parents[2]
 P = load_params()
 
 

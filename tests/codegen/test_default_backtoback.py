@@ -1,13 +1,13 @@
 """Back-to-back of the DEFAULT law (the full synthesis CI runs once): the generated C, its
 bit-exact model and the float reference law on ~10 000 states in the categories of
-etcgen.codegen.law_vectors (the 100 000-state run is benchmarks/bench_law.py)."""
+etcgen.law.vectors (the 100 000-state run is benchmarks/bench_law.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from etcgen.codegen.law_vectors import CATEGORIES, law_states
+from etcgen.law.vectors import CATEGORIES, law_states
 from etcgen.synthesis.artifact import ControllerArtifact
 
 from .conftest import Emitted, _emitted, assert_refines_reference

@@ -10,16 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from etcgen.bench.cbuild import build_shared, load
 from etcgen.codegen.law_c import law_sources
-from etcgen.codegen.law_model import LawModel
 from etcgen.codegen.law_runner import SANITIZE, build_runner, run_states
-from etcgen.codegen.law_tables import KIND_UPPER
-from etcgen.codegen.law_vectors import CATEGORIES
 from etcgen.codegen.render import write_files
+from etcgen.law.model import LawModel
+from etcgen.law.tables import KIND_UPPER
+from etcgen.law.vectors import CATEGORIES
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, LawResult
 from etcgen.verification.checks import Verifier
-from sil.cbuild import build_shared, load
 
 from .conftest import Emitted, assert_refines_reference
 

@@ -1,4 +1,4 @@
-"""The work bounds of the C law (etcgen/codegen/law_cost.py) on the SMALL artifact: the exact box
+"""The work bounds of the C law (etcgen/law/cost.py) on the SMALL artifact: the exact box
 depth against brute force, leaf cells against the tree descent, and the static bounds against
 the operation counts of every test state (the counts themselves are checked against QEMU in
 tests/sil/test_pil_budget.py)."""
@@ -11,7 +11,7 @@ import itertools
 import numpy as np
 import pytest
 
-from etcgen.codegen.law_cost import (
+from etcgen.law.cost import (
     DEFAULT_COSTS,
     OPS,
     count_ops,
@@ -95,11 +95,11 @@ def test_bounds_of_empty_leaves(fixed_law: Emitted) -> None:
 def test_budget_bound_takes_the_smallest_admissible_cost_model(
     fixed_law: Emitted, states: dict[str, np.ndarray]
 ) -> None:
-    """sil.pil: the shipped costs enter the work-budget bound only where they bound every
+    """etcgen.bench.pil: the shipped costs enter the work-budget bound only where they bound every
     measured call; of the admissible models the smaller bound is taken. A fitted model that
     puts 30 % more on a node descent (as a least-squares fit of collinear operations can)
     must not decide the bound when the shipped costs explain the calls as well."""
-    from sil.pil import RESOLUTION, admissible_costs, budget_bound
+    from etcgen.bench.pil import RESOLUTION, admissible_costs, budget_bound
 
     t = fixed_law.tables
     X = np.vstack([states["uniform"], states["outside"]])

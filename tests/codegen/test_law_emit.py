@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from etcgen import __version__
-from etcgen.codegen.emit import MANIFEST, emit, footprint_text
-from etcgen.codegen.law_tables import LawTablesError
 from etcgen.config import load_params
+from etcgen.kit.emit import MANIFEST, emit, footprint_text
+from etcgen.law.tables import LawTablesError
 from etcgen.synthesis.artifact import ControllerArtifact
 
 from .conftest import Emitted

@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from etcgen.codegen.law_tables import (
+from etcgen.law.tables import (
     KIND_LOWER,
     KIND_STATE,
     KIND_UPPER,

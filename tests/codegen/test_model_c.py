@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from etcgen.bench.cbuild import build_shared, load
 from etcgen.codegen.model_c import model_sources
 from etcgen.codegen.render import c_float, write_files
 from etcgen.config import load_params
 from etcgen.model.pwa import NX, PWAModel
-from sil.cbuild import build_shared, load
 
 P = load_params()
 MODEL = PWAModel(P)

@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from etcgen.codegen.law_model import LawModel, c_budget
-from etcgen.codegen.law_tables import build_tables
 from etcgen.config import load_params
 from etcgen.control.governor import governed_reference, governor_step_deg
 from etcgen.control.step import artifact_step
+from etcgen.law.model import LawModel, c_budget
+from etcgen.law.tables import build_tables
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.augmented import AugmentedSystem
 

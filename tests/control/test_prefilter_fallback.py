@@ -10,7 +10,7 @@ import pytest
 from etcgen.config import load_params
 from etcgen.control.fallback import fallback_voltage
 from etcgen.control.prefilter import Prefilter
-from sil.plant import ThrottlePlant
+from etcgen.model.plant import ThrottlePlant
 
 P = load_params()
 

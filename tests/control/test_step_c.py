@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from etcgen.codegen.emit import emit
+from etcgen.bench.cstep import CStep
 from etcgen.config import ThrottleParams, load_params
 from etcgen.control.step import ControlStep, StepController, artifact_step
+from etcgen.kit.emit import emit
+from etcgen.model.closed_loop import run
+from etcgen.model.scenarios import SCENARIOS
 from etcgen.synthesis.artifact import ControllerArtifact
-from sil.cstep import CStep
-from sil.harness import run
-from sil.scenarios import SCENARIOS
 
 #: The shipped parameters (the default artifact is synthesised from their synthesis sections).
 P = load_params()

@@ -8,11 +8,11 @@ import pytest
 
 from etcgen.config import ThrottleParams, load_params
 from etcgen.control.step import ControlStep, artifact_step
+from etcgen.model.closed_loop import run
+from etcgen.model.plant import ThrottlePlant
+from etcgen.model.scenarios import SCENARIOS, Scenario
+from etcgen.model.sensor import AngleSensor
 from etcgen.synthesis.artifact import ControllerArtifact
-from sil.harness import run
-from sil.plant import ThrottlePlant
-from sil.scenarios import SCENARIOS, Scenario
-from sil.sensor import AngleSensor
 
 #: The shipped parameters (the default artifact is synthesised from their synthesis sections).
 P = load_params()

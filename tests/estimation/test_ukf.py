@@ -7,10 +7,10 @@ import pytest
 
 from etcgen.config import load_params
 from etcgen.estimation.ukf import ThrottleUKF, ukf_model_params
+from etcgen.model.plant import ThrottlePlant
 from etcgen.model.pwa import PWAModel
-from sil.plant import ThrottlePlant
-from sil.sensor import AngleSensor, quantize
-from sil.validation import hold_voltage
+from etcgen.model.sensor import AngleSensor, quantize
+from etcgen.model.validation import hold_voltage
 
 P = load_params()
 MODEL = PWAModel(ukf_model_params(P))  # the model the filter uses by default

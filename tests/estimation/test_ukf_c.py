@@ -7,15 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from etcgen.bench.cbuild import build_shared, load
 from etcgen.codegen.render import write_files
 from etcgen.codegen.ukf_c import ukf_sources
 from etcgen.config import load_params
 from etcgen.estimation.ukf import ThrottleUKF
+from etcgen.model.plant import ThrottlePlant
 from etcgen.model.pwa import PWAModel
-from sil.cbuild import build_shared, load
-from sil.plant import ThrottlePlant
-from sil.sensor import AngleSensor
-from sil.validation import current_limited, hold_voltage
+from etcgen.model.sensor import AngleSensor
+from etcgen.model.validation import current_limited, hold_voltage
 
 P0 = load_params()
 MODEL = PWAModel(P0)

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import pytest
 
-from etcgen.codegen.emit import MANIFEST, emit
-from etcgen.codegen.law_vectors import CATEGORIES
 from etcgen.kit import runner
 from etcgen.kit.coverage import COVERED_FILES
+from etcgen.kit.emit import MANIFEST, emit
 from etcgen.kit.vectors import SEQUENCE_SCENARIOS
+from etcgen.law.vectors import CATEGORIES
 from etcgen.synthesis.artifact import ControllerArtifact
 
 ROOT = Path(__file__).resolve().parents[2]

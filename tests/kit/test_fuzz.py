@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 
 from etcgen.cli import main
-from etcgen.codegen.emit import emit
 from etcgen.config import load_params
 from etcgen.kit import fuzz
+from etcgen.kit.emit import emit
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.controller import synthesize
 

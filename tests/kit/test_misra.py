@@ -15,9 +15,10 @@ from typing import Any
 import pytest
 
 from etcgen.cli import main
-from etcgen.codegen.emit import emit
 from etcgen.config import load_params
 from etcgen.kit import misra
+from etcgen.kit.emit import emit
+from etcgen.paths import firmware_dir
 from etcgen.synthesis.controller import synthesize
 
 if not misra.cppcheck_available():
@@ -25,7 +26,7 @@ if not misra.cppcheck_available():
         pytest.fail("cppcheck missing in CI", pytrace=False)
     pytest.skip("cppcheck not installed", allow_module_level=True)
 
-FIRMWARE = misra.ROOT / "firmware"
+FIRMWARE = firmware_dir()
 ROW = re.compile(r"^\| (\d+) \| (\S+):(\d+) \| (\S*) \| (\S+)(?: \(.*\))? \| (\w+) \| (.+) \|$")
 
 

@@ -9,9 +9,9 @@ import pytest
 
 from etcgen.config import load_params
 from etcgen.model.ct import CTModel, FrictionMode, Segment
-from sil.plant import ThrottlePlant, simulate_fixed_step
-from sil.sensor import AngleSensor, quantize
-from sil.validation import hold_voltage
+from etcgen.model.plant import ThrottlePlant, simulate_fixed_step
+from etcgen.model.sensor import AngleSensor, quantize
+from etcgen.model.validation import hold_voltage
 
 P = load_params()
 

@@ -8,9 +8,9 @@ import pytest
 from etcgen.config import load_params
 from etcgen.geometry import Polytope
 from etcgen.model.ct import Segment, spring_line
+from etcgen.model.plant import ThrottlePlant
 from etcgen.model.pwa import NX, PWAModel
-from sil.plant import ThrottlePlant
-from sil.validation import INPUT_CLASSES, hold_voltage, validate
+from etcgen.model.validation import INPUT_CLASSES, hold_voltage, validate
 
 P = load_params()
 MODEL = PWAModel(P)

@@ -9,11 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from etcgen.config import ThrottleParams, load_params
-from sil.harness import Record, run
-from sil.metrics import step_metrics
-from sil.pid import D4_RATIO, PidController, damping_optimum
-from sil.robust import (
+from etcgen.bench.metrics import step_metrics
+from etcgen.bench.pid import D4_RATIO, PidController, damping_optimum
+from etcgen.bench.robust import (
     DEVIATIONS,
     N_CORNERS,
     REL_MOTOR,
@@ -24,7 +22,9 @@ from sil.robust import (
     draw_plant,
     plant_deviation,
 )
-from sil.scenarios import LEAD_S, SCENARIOS, select
+from etcgen.config import ThrottleParams, load_params
+from etcgen.model.closed_loop import Record, run
+from etcgen.model.scenarios import LEAD_S, SCENARIOS, select
 
 P = load_params()
 
@@ -119,7 +119,7 @@ def test_pid_keeps_the_speed_limit_on_15deg_steps() -> None:
 def test_harness_drives_a_plant_it_is_given() -> None:
     """``run(..., plant=...)`` resets that plant at the scenario's start and drives it (the
     oracle benchmark reads its true state); the record is the one of a plant of its own."""
-    from sil.plant import ThrottlePlant
+    from etcgen.model.plant import ThrottlePlant
 
     sc = SCENARIOS["step02_below_lh"]
     plant = ThrottlePlant(P)
@@ -144,7 +144,7 @@ def test_cached_sources_follow_the_templates_the_emitter_reads(tmp_path: Path) -
     """The SIL source cache is keyed by the templates the emitter renders (the etcgen.templates
     resources, wherever the package is installed from) and by the etcgen modules: a changed
     template gives a new key, so stale sources are never compiled into the bench."""
-    from sil.bench import _codegen_stamp
+    from etcgen.bench.sil import _codegen_stamp
 
     real = Path(str(resources.files("etcgen.templates")))
     copy = tmp_path / "templates"
@@ -198,14 +198,14 @@ def test_deviation_thirds_name_the_parameter_the_misses_follow() -> None:
             rows.append(
                 {
                     "draw": d,
-                    "controller": "tom",
+                    "controller": "optimal",
                     "plant": plant,
                     "worst_settling_ms": 150.0 if slow else 60.0,
                     "worst_overshoot_deg": 0.3 if heavy else 0.05,
                 }
             )
     rows.append({**rows[0], "controller": "pid", "worst_overshoot_deg": 1.0})
-    t = deviation_thirds(rows, "tom")
+    t = deviation_thirds(rows, "optimal")
     assert t["J"] == [(0, 6), (1, 6), (6, 6)]
     assert sum(m for m, _ in t["M_C"]) == 7 and max(m for m, _ in t["M_C"]) < 6
     assert deviation_thirds(rows, "pid")["J"] == [(0, 0), (0, 0), (1, 1)]

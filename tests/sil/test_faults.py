@@ -1,4 +1,4 @@
-"""Fault cases of the SIL bench (sil/faults.py) with the generated etc_step and the PID: what
+"""Fault cases of the SIL bench (etcgen.bench.faults) with the generated etc_step and the PID: what
 each fault may do to the plate."""
 
 from __future__ import annotations
@@ -7,9 +7,9 @@ import math
 
 import pytest
 
+from etcgen.bench.faults import FAULTS, LH_BAND_DEG, FaultResult, run_faults
 from etcgen.config import ThrottleParams, load_params
 from etcgen.synthesis.artifact import ControllerArtifact
-from sil.faults import FAULTS, LH_BAND_DEG, FaultResult, run_faults
 
 I_MAX_A, W_MAX, U_MAX = 2.0, 150.0, 5.0
 #: a sensor fault may move the plate off the fault-free run by at most this [deg]: the
@@ -26,7 +26,7 @@ def params(default_artifact: ControllerArtifact) -> ThrottleParams:
 
 @pytest.fixture(scope="module")
 def results(default_artifact: ControllerArtifact, params: ThrottleParams) -> list[FaultResult]:
-    return run_faults(["tom", "pid"], default_artifact, params)
+    return run_faults(["optimal", "pid"], default_artifact, params)
 
 
 def _of(results: list[FaultResult], case: str, ctrl: str) -> FaultResult:
@@ -35,12 +35,12 @@ def _of(results: list[FaultResult], case: str, ctrl: str) -> FaultResult:
 
 def test_every_case_ran_for_both(results: list[FaultResult]) -> None:
     assert {(r.case, r.controller) for r in results} == {
-        (c, n) for c in FAULTS for n in ("tom", "pid")
+        (c, n) for c in FAULTS for n in ("optimal", "pid")
     }
 
 
 def test_time_optimal_keeps_the_limits_under_every_fault(results: list[FaultResult]) -> None:
-    for r in (r for r in results if r.controller == "tom"):
+    for r in (r for r in results if r.controller == "optimal"):
         s = r.summary
         assert math.isfinite(r.extra["max_abs_u_V"]) and r.extra["max_abs_u_V"] <= U_MAX
         assert s["max_current_A"] <= I_MAX_A and s["max_omega_rad_s"] <= W_MAX, r.case
@@ -48,17 +48,17 @@ def test_time_optimal_keeps_the_limits_under_every_fault(results: list[FaultResu
 
 @pytest.mark.parametrize("case", ["outliers", "noise", "stuck_sensor"])
 def test_sensor_faults_barely_move_the_plate(results: list[FaultResult], case: str) -> None:
-    r = _of(results, case, "tom")
+    r = _of(results, case, "optimal")
     assert r.extra["max_theta_dev_from_clean_deg"] <= MAX_DEVIATION_DEG, r.extra
     assert r.extra["final_err_deg"] <= SS_ERROR_DEG, r.extra
 
 
 def test_supply_drop_still_settles(results: list[FaultResult]) -> None:
-    r = _of(results, "supply_drop", "tom")
+    r = _of(results, "supply_drop", "optimal")
     assert r.summary["worst_settling_ms"] <= 100.0 and r.extra["final_err_deg"] <= SS_ERROR_DEG
 
 
-@pytest.mark.parametrize("ctrl", ["tom", "pid"])
+@pytest.mark.parametrize("ctrl", ["optimal", "pid"])
 def test_power_loss_returns_the_plate_to_limp_home(
     results: list[FaultResult], params: ThrottleParams, ctrl: str
 ) -> None:

@@ -11,11 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from etcgen.config import load_params
-from sil.harness import run
-from sil.metrics import step_metrics
-from sil.pid import PidController
-from sil.pil import (
+from etcgen.bench.metrics import step_metrics
+from etcgen.bench.pid import PidController
+from etcgen.bench.pil import (
     ARM_FLAGS,
     PilPidController,
     PilSession,
@@ -24,7 +22,9 @@ from sil.pil import (
     stack_depth,
     tools_available,
 )
-from sil.scenarios import SCENARIOS
+from etcgen.config import load_params
+from etcgen.model.closed_loop import run
+from etcgen.model.scenarios import SCENARIOS
 
 P = load_params()
 

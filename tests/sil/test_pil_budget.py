@@ -11,14 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from etcgen.codegen.law_cost import DEFAULT_COSTS, count_ops
-from etcgen.codegen.law_model import c_budget
-from etcgen.codegen.law_tables import build_tables
-from etcgen.codegen.mcu import BUDGET_S, profile
-from etcgen.config import load_params
-from etcgen.synthesis.artifact import ControllerArtifact
-from sil.bench import sources_for
-from sil.pil import (
+from etcgen.bench.pil import (
     RESOLUTION,
     STACK_BUDGET,
     AdversarialSizes,
@@ -26,7 +19,14 @@ from sil.pil import (
     tools_available,
     worst_case_report,
 )
-from sil.scenarios import SCENARIOS
+from etcgen.bench.sil import sources_for
+from etcgen.codegen.mcu import BUDGET_S, profile
+from etcgen.config import load_params
+from etcgen.law.cost import DEFAULT_COSTS, count_ops
+from etcgen.law.model import c_budget
+from etcgen.law.tables import build_tables
+from etcgen.model.scenarios import SCENARIOS
+from etcgen.synthesis.artifact import ControllerArtifact
 
 if not tools_available():
     if os.environ.get("CI") == "true":

@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from etcgen.bench.report import PAPER, write_report
 from etcgen.config import load_params
 from etcgen.synthesis.artifact import ControllerArtifact
-from sil.report import PAPER, write_report
 
 
 def test_report_page_has_tables_figures_and_plots(
@@ -22,9 +22,9 @@ def test_report_page_has_tables_figures_and_plots(
     assert (tmp_path / "step02_below_lh.png").stat().st_size > 10_000
     saved = json.loads((tmp_path / "report.json").read_text())
     assert saved == json.loads(json.dumps(data, sort_keys=True))
-    assert {r["controller"] for r in saved["nominal"]} == {"tom", "pid"}
+    assert {r["controller"] for r in saved["nominal"]} == {"optimal", "pid"}
     off = saved["prefilter_off"][0]
     assert off["scenario"] == "step02_below_lh" and len(off["steps"]) == 2
     # without the prefilter the law takes a 0.2 deg step itself, faster than with it
-    on = next(r for r in saved["nominal"] if r["controller"] == "tom")
+    on = next(r for r in saved["nominal"] if r["controller"] == "optimal")
     assert off["worst_settling_ms"] <= on["worst_settling_ms"]

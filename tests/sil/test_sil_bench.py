@@ -12,13 +12,13 @@ from pathlib import Path
 
 import pytest
 
+from etcgen.bench.metrics import STEP_LIMITS, StepMetrics
+from etcgen.bench.random_refs import random_reference
+from etcgen.bench.robust import misses_robust_bound
+from etcgen.bench.sil import RunResult, make_controllers, run_bench, run_one, run_robust
 from etcgen.config import ThrottleParams, load_params
+from etcgen.model.scenarios import BEYOND_PAPER, SCENARIOS, Scenario, select
 from etcgen.synthesis.artifact import ControllerArtifact
-from sil.bench import RunResult, make_controllers, run_bench, run_one, run_robust
-from sil.metrics import STEP_LIMITS, StepMetrics
-from sil.random_refs import random_reference
-from sil.robust import misses_robust_bound
-from sil.scenarios import BEYOND_PAPER, SCENARIOS, Scenario, select
 
 I_MAX_A, W_MAX = 2.0, 150.0  # the true plant's limits (paper Sec. II)
 
@@ -30,7 +30,7 @@ def params(default_artifact: ControllerArtifact) -> ThrottleParams:
 
 @pytest.fixture(scope="module")
 def nominal(default_artifact: ControllerArtifact, params: ThrottleParams) -> list[RunResult]:
-    return run_bench(list(SCENARIOS.values()), ["tom"], params, default_artifact)
+    return run_bench(list(SCENARIOS.values()), ["optimal"], params, default_artifact)
 
 
 def _check_limits(res: RunResult) -> None:
@@ -51,7 +51,7 @@ def _check_settling(res: RunResult) -> None:
 
 
 def test_step_limits_are_the_issues_bounds() -> None:
-    """The shared criteria (sil.metrics.STEP_LIMITS, also used by benchmarks/bench_random.py)
+    """The shared criteria (metrics.STEP_LIMITS, also used by benchmarks/bench_random.py)
     against the issue's numbers, on both sides of each bound."""
     ok = StepMetrics(0.0, 2.0, 0.055, 0.1, 0.155, 0.010)
     assert STEP_LIMITS.violations(ok) == []
@@ -103,11 +103,11 @@ def test_references_at_the_travel_ends_are_held_by_the_law(
     covered range: the law, not the fallback, brings the plate there and holds it quietly, and
     the plate rests within the accuracy bound of the commanded stop."""
     t = params.travel
-    tom = make_controllers(["tom"], default_artifact, params)["tom"]
+    optimal = make_controllers(["optimal"], default_artifact, params)["optimal"]
     low = (("hold", t.theta_min_deg, 0.3), ("hold", t.theta_min_deg + 1.2, 0.3))
     high = (("hold", t.theta_max_deg, 0.3), ("hold", t.theta_max_deg - 1.5, 0.3))
     for start, segs in ((15.0, low), (100.0, high)):
-        res = run_one("tom", tom, Scenario("travel_end", "", start, segs), params)
+        res = run_one("optimal", optimal, Scenario("travel_end", "", start, segs), params)
         assert res.levels.get(-1, 0) == 0, (start, res.levels)
         for s in res.steps:
             assert not {"ss_error", "u_p2p"} & set(STEP_LIMITS.violations(s)), s
@@ -127,9 +127,9 @@ def test_a_reversal_while_the_plate_moves_does_not_carry_it_past_the_new_referen
     """A reference that steps back 25 ms after a step, while the plate is still on its way:
     the prefilter's far-side snap lets the law brake for the new reference at once instead of
     following r_f past it (without the snap: 0.86, 0.28 and 0.83 deg)."""
-    tom = make_controllers(["tom"], default_artifact, params)["tom"]
+    optimal = make_controllers(["optimal"], default_artifact, params)["optimal"]
     sc = Scenario("reversal", "", start, (("hold", first, 0.025), ("hold", then, 0.3)))
-    res = run_one("tom", tom, sc, params)
+    res = run_one("optimal", optimal, sc, params)
     last = res.steps[-1]
     assert last.overshoot_deg <= 0.2 and last.ss_error_deg <= STEP_LIMITS.ss_error_deg, last
     assert res.max_current_A <= I_MAX_A and res.max_omega_rad_s <= W_MAX
@@ -137,11 +137,11 @@ def test_a_reversal_while_the_plate_moves_does_not_carry_it_past_the_new_referen
 
 @pytest.fixture(scope="module")
 def beyond(default_artifact: ControllerArtifact, params: ThrottleParams) -> list[RunResult]:
-    return run_bench(select("beyond"), ["tom"], params, default_artifact)
+    return run_bench(select("beyond"), ["optimal"], params, default_artifact)
 
 
 def test_beyond_paper_references_settle_within_the_bounds(beyond: list[RunResult]) -> None:
-    """References no issue names (sil/scenarios.py, BEYOND_PAPER: 50 deg steps, stop to stop,
+    """References no issue names (model.scenarios, BEYOND_PAPER: 50 deg steps, stop to stop,
     0.1-0.2 deg steps through LH, single quanta): every step settles before its dwell ends,
     within the accuracy bound and 0.2 deg of overshoot, and the current stays within 2 A."""
     assert [r.scenario for r in beyond] == list(BEYOND_PAPER)
@@ -170,36 +170,39 @@ def test_beyond_paper_references_keep_the_speed_limit(beyond: list[RunResult]) -
 def random_runs(
     default_artifact: ControllerArtifact, params: ThrottleParams
 ) -> list[tuple[RunResult, RunResult]]:
-    ctrl = make_controllers(["tom", "pid"], default_artifact, params)
+    ctrl = make_controllers(["optimal", "pid"], default_artifact, params)
     out = []
     for seed in (1, 2, 3, 4):
         sc = random_reference(params, seed)
         out.append(
-            (run_one("tom", ctrl["tom"], sc, params), run_one("pid", ctrl["pid"], sc, params))
+            (
+                run_one("optimal", ctrl["optimal"], sc, params),
+                run_one("pid", ctrl["pid"], sc, params),
+            )
         )
     return out
 
 
 def test_random_references_limits(random_runs: list[tuple[RunResult, RunResult]]) -> None:
-    for tom, pid in random_runs:
-        _check_limits(tom)
+    for optimal, pid in random_runs:
+        _check_limits(optimal)
         assert pid.max_current_A <= I_MAX_A and pid.max_omega_rad_s <= W_MAX, pid.scenario
 
 
 @pytest.mark.xfail(strict=True, reason=KNOWN_GAP)
 def test_random_references_settling(random_runs: list[tuple[RunResult, RunResult]]) -> None:
-    for tom, _ in random_runs:
-        _check_settling(tom)
+    for optimal, _ in random_runs:
+        _check_settling(optimal)
 
 
 @pytest.fixture(scope="module")
 def robust(default_artifact: ControllerArtifact, params: ThrottleParams) -> dict:
-    return run_robust(3, ["tom", "pid"], params, default_artifact)
+    return run_robust(3, ["optimal", "pid"], params, default_artifact)
 
 
 def test_robustness_three_plants_limits(robust: dict) -> None:
     """Both controllers within the issue's 40 % bound on current and speed excess."""
-    for name in ("tom", "pid"):
+    for name in ("optimal", "pid"):
         w = robust["worst"][name]
         assert w["current_excess"] <= 0.4 and w["speed_excess"] <= 0.4, (name, w)
     assert len(robust["rows"]) == 3 * 3 * 2  # draws x scenarios x controllers
@@ -207,7 +210,7 @@ def test_robustness_three_plants_limits(robust: dict) -> None:
 
 @pytest.mark.xfail(strict=True, reason=KNOWN_GAP + "; overshoot up to 0.40 deg on drawn plants")
 def test_robustness_three_plants_settling(robust: dict) -> None:
-    w = robust["worst"]["tom"]
+    w = robust["worst"]["optimal"]
     assert not misses_robust_bound(w), w  # 100 ms, 0.2 deg
 
 
@@ -219,7 +222,7 @@ def test_sil_command_json(default_artifact: ControllerArtifact) -> None:
         check=True,
     ).stdout
     res = json.loads(out)["results"]
-    assert {r["controller"] for r in res} == {"tom", "pid"}
+    assert {r["controller"] for r in res} == {"optimal", "pid"}
     assert all(r["scenario"] == "step02_below_lh" and len(r["steps"]) == 2 for r in res)
     bad = subprocess.run(
         [sys.executable, "-m", "etcgen", "sil", "--scenario", "nope"],
@@ -242,11 +245,11 @@ def test_sil_notes_a_plant_off_the_design_without_the_load_state(
     with_m_l = tmp_path / "with_m_l.toml"
     with_m_l.write_text(shipped.replace("load_state = false", "load_state = true"))
     cmd = [sys.executable, "-m", "etcgen", "sil", "--scenario", "step02_below_lh"]
-    cmd += ["--controller", "tom", "--json"]
+    cmd += ["--controller", "optimal", "--json"]
 
     def stderr(*extra: str) -> str:
         out = subprocess.run([*cmd, *extra], capture_output=True, text=True, check=True)
-        assert json.loads(out.stdout)["results"][0]["controller"] == "tom"
+        assert json.loads(out.stdout)["results"][0]["controller"] == "optimal"
         return out.stderr
 
     noted = stderr("--plant-config", str(heavy))

@@ -9,6 +9,7 @@ import pytest
 
 from etcgen.config import load_params
 from etcgen.model.pwa import PWAModel
+from etcgen.model.validation import hold_voltage
 from etcgen.verification.milp import (
     FORMULATIONS,
     INFEASIBLE,
@@ -18,7 +19,6 @@ from etcgen.verification.milp import (
     reachable_within,
     stdout_to_stderr,
 )
-from sil.validation import hold_voltage
 
 P = load_params()
 MODEL = PWAModel(P)

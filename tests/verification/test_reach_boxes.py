@@ -7,9 +7,9 @@ import pytest
 
 from etcgen.config import load_params
 from etcgen.model.pwa import NX, PWAModel
+from etcgen.model.validation import hold_voltage
 from etcgen.verification.milp import _state_box
 from etcgen.verification.reach_boxes import BOX_TOL, input_rows, reach, tighten
-from sil.validation import hold_voltage
 
 P = load_params()
 MODEL = PWAModel(P)

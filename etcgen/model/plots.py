@@ -12,7 +12,7 @@ import numpy as np
 
 from etcgen.config import ThrottleParams
 from etcgen.model.pwa import PWAModel
-from sil.validation import INPUT_CLASSES, hold_voltage, inside_dt_domain, run_ct
+from etcgen.model.validation import INPUT_CLASSES, hold_voltage, inside_dt_domain, run_ct
 
 
 def plot_model(p: ThrottleParams, model: PWAModel, out_dir: Path) -> list[Path]:

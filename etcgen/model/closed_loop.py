@@ -10,9 +10,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from etcgen.config import ThrottleParams
-from sil.plant import ThrottlePlant
-from sil.scenarios import Scenario
-from sil.sensor import AngleSensor
+from etcgen.model.plant import ThrottlePlant
+from etcgen.model.scenarios import Scenario
+from etcgen.model.sensor import AngleSensor
 
 Array = NDArray[np.float64]
 

@@ -1,7 +1,7 @@
 """Fixed-point (or float32) tables of the online law (paper Sec. IV-C, eq. 39) from an artifact.
 
 The C law ``etc_law`` (templates ``etc_law.c.j2``) and its bit-exact Python model
-(:mod:`etcgen.codegen.law_model`) both read these tables. Everything here is decided at emit time
+(:mod:`etcgen.law.model`) both read these tables. Everything here is decided at emit time
 from the artifact alone (no cache in git).
 
 **Input quantisation.** etc_law receives xbar = [omega_rad_s, theta_deg, m_f_Nm, u_prev_V, r_deg]
@@ -88,17 +88,13 @@ from numpy.typing import NDArray
 from etcgen.geometry.tolerances import ELIM_ZERO_COEF
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.augmented import I_R, I_TH, NXB
-from etcgen.synthesis.law import BAD_INPUT, OUTSIDE
 
 if TYPE_CHECKING:
-    from etcgen.codegen.law_index import LawIndex
+    from etcgen.law.index import LawIndex
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-#: Status codes of etc_law (equal to the reference law's and to the C header's).
-ETC_OUTSIDE = OUTSIDE
-ETC_BAD_INPUT = BAD_INPUT
 #: |q_j| < 2^Q_BITS over the input box (int64 accumulation headroom, see ``encode_fixed``).
 Q_BITS = 28
 #: Slack (row-normalised internal units) by which every accepted point satisfies its float rows.
@@ -580,7 +576,7 @@ def ordered_store(
     store: RowStore, forms: RowForms, boxes: tuple[Array, Array], scale: Array, du_max: float
 ) -> RowStore:
     """The store with each polytope's rows in early-exit order (``law_order``)."""
-    from etcgen.codegen.law_order import polytope_order
+    from etcgen.law.order import polytope_order
 
     parts = []
     for xi, box in ((False, boxes[0]), (True, boxes[1])):
@@ -649,7 +645,7 @@ def du_exponent(du_max: float) -> int:
 def row_ranges(store: RowStore, index: LawIndex, quant: Quantizer) -> RowRanges:
     """The q range of every hyperplane: the union over the polytopes that use it of the q
     their (outward-rounded) box codes admit, clipped to the input box."""
-    from etcgen.codegen.law_index import BOX_OFFSET, BOX_SHIFT
+    from etcgen.law.index import BOX_OFFSET, BOX_SHIFT
 
     boxes = np.concatenate([index.region_box, index.xi_box]).astype(np.int64)
     boxes = boxes[:, np.argsort(index.box_perm), :][:, :NXB, :]  # p order; q = p[:NXB]
@@ -680,14 +676,14 @@ def _check_margin(art: ControllerArtifact, numeric: str, tau: Array) -> None:
 def level_agreement(t: LawTables, X: Array, ref_level: IntArray) -> float:
     """Share of the states (all in the covered set) where the integer law's level equals the
     reference's."""
-    from etcgen.codegen.law_model import LawModel
+    from etcgen.law.model import LawModel
 
     return float(np.mean(LawModel(t)(X).level == ref_level)) if X.shape[0] else 1.0
 
 
 def _agreement_states(art: ControllerArtifact) -> tuple[Array, IntArray]:
     """Uniform in-set states (as float32 values) and their reference levels."""
-    from etcgen.codegen.law_vectors import uniform_states
+    from etcgen.law.vectors import uniform_states
     from etcgen.synthesis.law import ReferenceLaw
 
     rng = np.random.default_rng(AGREEMENT_SEED)
@@ -702,7 +698,7 @@ def _index(
     art: ControllerArtifact, quant: Quantizer, store: RowStore, forms: RowForms, du_max: float
 ) -> tuple[RowStore, LawIndex]:
     """Boxes (LPs), the early-exit row order and the trees."""
-    from etcgen.codegen.law_index import build_index, projection_boxes
+    from etcgen.law.index import build_index, projection_boxes
 
     polys = ([art.region(k) for k in range(art.n_regions)], art.xi_pieces())
     boxes = (projection_boxes(polys[0]), projection_boxes(polys[1]))

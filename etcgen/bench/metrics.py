@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sil.harness import Record
+from etcgen.model.closed_loop import Record
 
 SS_WINDOW_S = 0.1  # steady state: the last 100 ms of each dwell
 SETTLE_BAND_DEG = 0.1

@@ -19,25 +19,27 @@ import numpy as np
 from numpy.typing import NDArray
 
 import etcgen
-from etcgen.codegen.emit import emit
+from etcgen.bench.cstep import CStep
+from etcgen.bench.metrics import StepMetrics, step_metrics
+from etcgen.bench.pid import PidController
 from etcgen.config import ThrottleParams
+from etcgen.kit.emit import emit
+from etcgen.model.closed_loop import Record, run
+from etcgen.model.scenarios import Scenario
+from etcgen.model.sensor import AngleSensor
+from etcgen.paths import build_dir
 from etcgen.synthesis.artifact import ControllerArtifact
-from sil.cbuild import ROOT
-from sil.cstep import CStep
-from sil.harness import Record, run
-from sil.metrics import StepMetrics, step_metrics
-from sil.pid import PidController
-from sil.scenarios import Scenario
-from sil.sensor import AngleSensor
+from etcgen.synthesis.law import OUTSIDE
 
 Array = NDArray[np.float64]
-CONTROLLERS = ("tom", "pid")
+#: The controllers of the bench: "optimal" is the time-optimal law of Sec. IV with its UKF and
+#: prefilter (the generated etc_step), "pid" the PID + feedforward baseline (firmware/pid).
+CONTROLLERS = ("optimal", "pid")
 #: The ramp is judged outside and inside LH +- this band (paper Fig. 11b).
 RAMP_LH_BAND_DEG = 0.5
-ETC_OUTSIDE = -1
 
 
-class TomController:
+class OptimalController:
     """The generated etc_step as the harness's Controller; logs status, r_f and call time."""
 
     def __init__(self, src_dir: Path, m_f_scale: float) -> None:
@@ -81,7 +83,7 @@ def sources_for(art: ControllerArtifact, params: ThrottleParams) -> Path:
     """Emitted sources of the artifact with the step parameters ``params`` (cached by both and
     by the code generator's own hash)."""
     key = f"{art.digest()[:12]}-{params.hash()[:12]}-{_codegen_stamp()}"
-    d = ROOT / "build" / "sil" / f"src-{key}"
+    d = build_dir() / "sil" / f"src-{key}"
     if not (d / "manifest.json").exists():
         emit(art, d, "fixed", params)
     return d
@@ -116,13 +118,13 @@ class RunResult:
             "worst_u_p2p_mV": 1e3 * max((s.u_p2p_ss_V for s in st), default=0.0),
             "max_current_A": self.max_current_A,
             "max_omega_rad_s": self.max_omega_rad_s,
-            "fallback_samples": self.levels.get(ETC_OUTSIDE, 0),
+            "fallback_samples": self.levels.get(OUTSIDE, 0),
             "governed_samples": self.governed,
             "levels": {str(k): v for k, v in sorted(self.levels.items())},
         }
         if self.ramp:
             out["ramp"] = self.ramp
-        if self.controller == "tom":
+        if self.controller == "optimal":
             out["step_us_median"], out["step_us_worst"] = self.step_us
         return out
 
@@ -169,7 +171,7 @@ def run_one(
     governed = 0
     r_f = np.zeros(0)
     step_us = (0.0, 0.0)
-    if isinstance(controller, TomController):
+    if isinstance(controller, OptimalController):
         vals, counts = np.unique(controller.status, return_counts=True)
         levels = {int(v): int(c) for v, c in zip(vals, counts, strict=True)}
         governed = int(sum(controller.governed))
@@ -198,10 +200,10 @@ def make_controllers(
 ) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name in names:
-        if name == "tom":
+        if name == "optimal":
             if art is None:
                 raise ValueError("the time-optimal controller needs an artifact")
-            out[name] = TomController(sources_for(art, params), params.design.m_f_scale)
+            out[name] = OptimalController(sources_for(art, params), params.design.m_f_scale)
         elif name == "pid":
             out[name] = PidController(params)
         else:
@@ -223,7 +225,7 @@ def run_bench(
     ]
 
 
-#: The metric columns of the bench tables (bench_table, sil.faults.fault_table).
+#: The metric columns of the bench tables (bench_table, etcgen.bench.faults.fault_table).
 METRIC_HEAD = (
     f"{'settle ms':>9} {'over deg':>8} {'ss err':>7} {'u p2p mV':>8} {'|i| A':>6} {'|w| rad/s':>9}"
 )
@@ -280,8 +282,8 @@ def robust_controllers(
     or with the parameter file's own estimator if ``as_configured``."""
     ctrl: dict[str, Any] = {}
     for name in controllers:
-        tom = name == "tom" and not as_configured
-        ctrl.update(make_controllers([name], art, robust_params(params) if tom else params))
+        optimal = name == "optimal" and not as_configured
+        ctrl.update(make_controllers([name], art, robust_params(params) if optimal else params))
     return ctrl
 
 
@@ -294,14 +296,14 @@ def run_robust(
     corners: bool = False,
     as_configured: bool = False,
 ) -> dict[str, Any]:
-    """N seeded plant draws (``sil.robust``) with a +-20 % M_C load step each, on
+    """N seeded plant draws (``etcgen.bench.robust``) with a +-20 % M_C load step each, on
     ROBUST_SCENARIOS; the time-optimal controller runs with the m_L state on (with
     ``as_configured``: with the estimator of ``params`` as it is). With ``corners``
-    the plants are the first N of the 16 corners of the motor box (``sil.robust.corner_plant``)
+    the plants are the first N of the 16 corners of the motor box (``robust.corner_plant``)
     instead of draws, the load steps drawn as for the draws. Returns the worst figures per
     controller and the per-plant rows."""
-    from sil.robust import corner_plant, draw_load, draw_plant, plant_deviation
-    from sil.scenarios import SCENARIOS
+    from etcgen.bench.robust import corner_plant, draw_load, draw_plant, plant_deviation
+    from etcgen.model.scenarios import SCENARIOS
 
     ctrl = robust_controllers(controllers, art, params, as_configured)
     rows: list[dict[str, Any]] = []

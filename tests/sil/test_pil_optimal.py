@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from etcgen.bench.metrics import step_metrics
+from etcgen.bench.pil import PilOptimalController, PilSession, build_firmware, tools_available
+from etcgen.bench.sil import OptimalController, sources_for
 from etcgen.config import ThrottleParams, load_params
+from etcgen.model.closed_loop import run
+from etcgen.model.scenarios import SCENARIOS
 from etcgen.synthesis.artifact import ControllerArtifact
-from sil.bench import TomController, sources_for
-from sil.harness import run
-from sil.metrics import step_metrics
-from sil.pil import PilSession, PilTomController, build_firmware, tools_available
-from sil.scenarios import SCENARIOS
 
 if not tools_available():
     if os.environ.get("CI") == "true":
@@ -48,9 +48,9 @@ def test_pil_etc_step_equals_host_on_replay(
 ) -> None:
     """Recorded theta_meas, r of a SIL run fed open loop to the firmware and the host build."""
     sc = SCENARIOS["step1_through_lh"]
-    rec = run(TomController(src, params.design.m_f_scale), sc, params)
-    host = TomController(src, params.design.m_f_scale)
-    pil = PilTomController(session)
+    rec = run(OptimalController(src, params.design.m_f_scale), sc, params)
+    host = OptimalController(src, params.design.m_f_scale)
+    pil = PilOptimalController(session)
     host.init(float(rec.theta_meas[0]))
     pil.init(float(rec.theta_meas[0]))
     differ = 0
@@ -73,8 +73,8 @@ def test_pil_closed_loop_agrees_with_sil(
     session: PilSession, src: Path, params: ThrottleParams
 ) -> None:
     sc = SCENARIOS["step02_below_lh"]
-    m_pil = step_metrics(run(PilTomController(session), sc, params))
-    m_sil = step_metrics(run(TomController(src, params.design.m_f_scale), sc, params))
+    m_pil = step_metrics(run(PilOptimalController(session), sc, params))
+    m_sil = step_metrics(run(OptimalController(src, params.design.m_f_scale), sc, params))
     assert len(m_pil) == len(m_sil) == 2
     for a, b in zip(m_pil, m_sil, strict=True):
         assert abs(a.settling_s - b.settling_s) <= params.T + 1e-9

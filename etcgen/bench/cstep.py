@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sil.cbuild import build_shared, load
+from etcgen.bench.cbuild import build_shared, load
 
 
 class CStep:

@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.codegen.law_index import NP, LawIndex, TreeSet, box_code, leaf_cells
-from etcgen.codegen.law_model import OPS, LawModel, WorkCosts
-from etcgen.codegen.law_tables import KIND_LOWER, KIND_STATE, KIND_UPPER, LawTables
+from etcgen.law.index import NP, LawIndex, TreeSet, box_code, leaf_cells
+from etcgen.law.model import OPS, LawModel, WorkCosts
+from etcgen.law.tables import KIND_LOWER, KIND_STATE, KIND_UPPER, LawTables
 from etcgen.synthesis.augmented import I_R, I_TH
 
 IntArray = NDArray[np.int64]
@@ -239,7 +239,7 @@ class _LeafRows:
 
 
 def _leaf_rows(t: LawTables, s: int, leaf: int) -> _LeafRows:
-    from etcgen.codegen.law_index import BOX_OFFSET, BOX_SHIFT
+    from etcgen.law.index import BOX_OFFSET, BOX_SHIFT
 
     g, f = t.index.sets[s], t.fixed
     assert f is not None

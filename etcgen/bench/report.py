@@ -13,11 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from etcgen import __version__
+from etcgen.bench.faults import FaultResult, run_faults
+from etcgen.bench.sil import RunResult, run_bench, run_robust
 from etcgen.config import ThrottleParams
+from etcgen.model.scenarios import SCENARIOS
 from etcgen.synthesis.artifact import ControllerArtifact
-from sil.bench import RunResult, run_bench, run_robust
-from sil.faults import FaultResult, run_faults
-from sil.scenarios import SCENARIOS
 
 #: What the paper reports per experiment (Sec. V); PID: its reference [3] on Fig. 10a.
 PAPER = {
@@ -54,7 +54,7 @@ def _by(results: list[RunResult], scenario: str, ctrl: str) -> dict[str, Any] | 
 def paper_rows(results: list[RunResult]) -> list[list[Any]]:
     rows = []
     for name, sc in SCENARIOS.items():
-        t, p = _by(results, name, "tom"), _by(results, name, "pid")
+        t, p = _by(results, name, "optimal"), _by(results, name, "pid")
         if t is None:
             continue
         ratio = (
@@ -93,7 +93,7 @@ PAPER_HEAD = [
     "PID settle ms",
     "PID overshoot deg",
     "PID u p2p mV",
-    "PID / tom settle",
+    "PID / optimal settle",
 ]
 
 
@@ -101,7 +101,7 @@ def prefilter_off_rows(results: list[RunResult]) -> list[list[Any]]:
     """Per step of the prefilter-off runs (time-optimal): settling next to the physical bound."""
     rows = []
     for r in results:
-        if r.controller != "tom":
+        if r.controller != "optimal":
             continue
         for s in r.steps:
             size = abs(s.step_deg)
@@ -161,10 +161,10 @@ def collect(
     """Every run of the report (the figures and the RunResults for the plots); all scenarios
     and fault cases unless named."""
     sc = [SCENARIOS[n] for n in (scenarios or list(SCENARIOS))]
-    nominal = run_bench(sc, ["tom", "pid"], p, art)
-    off = run_bench(sc, ["tom"], p.replace("prefilter", enabled=False), art)
-    faults = run_faults(["tom", "pid"], art, p, fault_cases)
-    rob = run_robust(robust_draws, ["tom", "pid"], p, art) if robust_draws else None
+    nominal = run_bench(sc, ["optimal", "pid"], p, art)
+    off = run_bench(sc, ["optimal"], p.replace("prefilter", enabled=False), art)
+    faults = run_faults(["optimal", "pid"], art, p, fault_cases)
+    rob = run_robust(robust_draws, ["optimal", "pid"], p, art) if robust_draws else None
     return {"nominal": nominal, "prefilter_off": off, "faults": faults, "robust": rob}
 
 
@@ -177,7 +177,7 @@ def write_report(
     fault_cases: list[str] | None = None,
 ) -> dict[str, Any]:
     """Run everything and write DIR/index.html, DIR/report.json and DIR/<scenario>.png."""
-    from sil.bench_plots import plot_scenario
+    from etcgen.bench.sil_plots import plot_scenario
 
     runs = collect(art, p, robust_draws, scenarios, fault_cases)
     out.mkdir(parents=True, exist_ok=True)
@@ -240,7 +240,7 @@ def _page(
             ],
             t["prefilter_off"],
         ),
-        "<h2>Fault cases</h2><p>sil/faults.py; the time-optimal controller as shipped (the "
+        "<h2>Fault cases</h2><p>etcgen.bench.faults; the time-optimal controller as shipped (the "
         "supply drop with the m_L state on).</p>",
         _table(
             ["case", "ctrl", "settle ms", "overshoot deg", "max |i_a| A", "max |omega|", "fault"],

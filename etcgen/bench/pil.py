@@ -8,7 +8,7 @@ SysTick then ticks once per 40 instructions) with the UART on stdin/stdout, and 
 ``worst_case_report`` (what `etcgen pil` writes for `etcgen check --instructions FILE`): the
 scenarios, adversarial states through etc_law (command 0x05) and etc_step from a set context
 (0x06), bad inputs, per-operation costs fitted on those calls and the static bound of etc_law
-priced with them (``etcgen.codegen.law_cost``), an exact trace cross-check of the SysTick counts,
+priced with them (``etcgen.law.cost``), an exact trace cross-check of the SysTick counts,
 flash / RAM (``image_size``) and the worst stack depth of etc_step (``stack_depth``).
 """
 
@@ -29,15 +29,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from etcgen.bench.pid import PidController
 from etcgen.codegen.render import render, write_files
 from etcgen.codegen.ukf_c import ukf_sources
 from etcgen.config import ThrottleParams
 from etcgen.control.governor import governor_step_deg
-from sil.cbuild import ROOT
-from sil.pid import PidController
+from etcgen.paths import firmware_dir
 
-PIL_DIR = ROOT / "firmware" / "pil"
-PID_DIR = ROOT / "firmware" / "pid"
+PIL_DIR = firmware_dir() / "pil"
+PID_DIR = firmware_dir() / "pid"
 ARM_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 C_FLAGS = ["-std=c99", "-Os", "-Wall", "-Wextra", "-Werror", "-pedantic", "-ffp-contract=off"]
 #: per object: sections for --gc-sections, stack usage (.su) and call graph (.ci) files
@@ -188,11 +188,11 @@ class PilSession:
         return u, status, ticks * INSTRUCTIONS_PER_TICK
 
     def step(
-        self, theta_meas_deg: float, ref_deg: float, tom: bool = False
+        self, theta_meas_deg: float, ref_deg: float, optimal: bool = False
     ) -> tuple[float, int, int]:
-        """(u_volt, status, instructions) of one PID step, or of one etc_step with ``tom``
+        """(u_volt, status, instructions) of one PID step, or of one etc_step with ``optimal``
         (instructions from SysTick ticks)."""
-        want = 0x04 if tom else 0x02
+        want = 0x04 if optimal else 0x02
         cmd, payload = self.request(want, struct.pack("<ff", theta_meas_deg, ref_deg))
         if cmd != want:
             raise ConnectionError(f"PIL: step answered with command {cmd:#x}")
@@ -208,8 +208,8 @@ def frame(cmd: int, payload: bytes) -> bytes:
     return bytes([0xA5, len(body)]) + body + bytes([chk])
 
 
-class PilTomController:
-    """Adapter for sil.harness.run: the generated etc_step in the firmware under QEMU."""
+class PilOptimalController:
+    """Adapter for closed_loop.run: the generated etc_step in the firmware under QEMU."""
 
     def __init__(self, session: PilSession) -> None:
         self.session = session
@@ -220,14 +220,14 @@ class PilTomController:
         self.session.init_tom(theta_meas_deg)
 
     def step(self, theta_meas_deg: float, ref_deg: float) -> float:
-        u, status, ins = self.session.step(theta_meas_deg, ref_deg, tom=True)
+        u, status, ins = self.session.step(theta_meas_deg, ref_deg, optimal=True)
         self.instructions.append(ins)
         self.status.append(status)
         return u
 
 
 class PilPidController:
-    """Adapter for sil.harness.run: the PID baseline running in the firmware under QEMU."""
+    """Adapter for closed_loop.run: the PID baseline running in the firmware under QEMU."""
 
     def __init__(self, session: PilSession) -> None:
         self.session = session
@@ -246,16 +246,16 @@ def _run_scenarios(
     session: PilSession, scenarios: list[Any], controllers: list[str], p: ThrottleParams
 ) -> tuple[list[dict[str, Any]], dict[str, int], dict[str, list[int]]]:
     """(rows per run, worst instructions per controller, all step counts per controller)."""
-    from sil.harness import run
-    from sil.metrics import step_metrics
+    from etcgen.bench.metrics import step_metrics
+    from etcgen.model.closed_loop import run
 
     rows: list[dict[str, Any]] = []
     worst: dict[str, int] = {}
     every: dict[str, list[int]] = {}
     for sc in scenarios:
         for name in controllers:
-            ctrl: PilTomController | PilPidController = (
-                PilTomController(session) if name == "tom" else PilPidController(session)
+            ctrl: PilOptimalController | PilPidController = (
+                PilOptimalController(session) if name == "optimal" else PilPidController(session)
             )
             rec = run(ctrl, sc, p)
             ins = ctrl.instructions
@@ -284,7 +284,7 @@ def run_pil(
     and instructions per step (median, worst), the worst converted at every MCU profile."""
     from etcgen.codegen.mcu import load_profiles
 
-    elf = build_firmware(p, out_dir, controller_dir if "tom" in controllers else None)
+    elf = build_firmware(p, out_dir, controller_dir if "optimal" in controllers else None)
     with PilSession(elf) as session:
         rows, worst, _ = _run_scenarios(session, scenarios, controllers, p)
     at_mcu = {
@@ -533,7 +533,7 @@ def adversarial_states(
     """SI states by kind: near facets (1e-6 .. 1e-3 inside and outside), in the regions of
     level N, outside the covered set, the deepest sub-cells of every leaf (``deep``), corners
     of the input box, non-finite and out-of-range components."""
-    from etcgen.codegen import law_vectors as lv
+    from etcgen.law import vectors as lv
 
     top = int(art.arrays["region_level"].max(initial=0))
     uni = lv.uniform_states(art, n.per_region, rng)
@@ -657,9 +657,9 @@ def worst_case_report(
     adversarial instructions of etc_law and etc_step, per-operation costs measured on them,
     the static bound of etc_law (box depth, and with early exits certified over sub-cells), an
     exact trace cross-check, image size and stack depth, the time at every MCU profile."""
-    from etcgen.codegen.law_cost import count_ops, fit_costs, refined_bound, static_bound
-    from etcgen.codegen.law_model import c_budget
-    from etcgen.codegen.law_tables import build_tables
+    from etcgen.law.cost import count_ops, fit_costs, refined_bound, static_bound
+    from etcgen.law.model import c_budget
+    from etcgen.law.tables import build_tables
 
     n = sizes or AdversarialSizes()
     t = build_tables(art, "fixed")
@@ -675,7 +675,7 @@ def worst_case_report(
             deep, *[np.asarray(art.meta["input_box_si"][k]) for k in ("lo", "hi")]
         )
         m = _measure(session, states, p, n.steps, governor_step_deg(art))
-        runs, _, every = _run_scenarios(session, scenarios, ["tom"], p)
+        runs, _, every = _run_scenarios(session, scenarios, ["optimal"], p)
     X = np.vstack(list(states.values()))
     counts = count_ops(t, X, budget)
     costs = fit_costs(counts, m.law)
@@ -686,7 +686,7 @@ def worst_case_report(
     return _assemble(
         elf,
         runs,
-        every.get("tom", []),
+        every.get("optimal", []),
         m,
         costs,
         box,
@@ -703,7 +703,7 @@ def admissible_costs(fitted: Any, counts: dict[str, Any], measured: NDArray[Any]
     are models of the same calls; the non-negative least-squares fit shares the cost of
     operations that always occur together (a node descent and its coordinate tests) unevenly,
     so its ratio to the units can be far from 1 although the prices agree."""
-    from etcgen.codegen.law_cost import DEFAULT_COSTS
+    from etcgen.law.cost import DEFAULT_COSTS
 
     out = [fitted]
     if np.all(DEFAULT_COSTS.price(counts) + RESOLUTION >= measured):
@@ -715,10 +715,10 @@ def budget_bound(t: Any, models: list[Any], budget: int, calls: int) -> dict[str
     """The most instructions the law's searches of one etc_step can take under the work budget
     (shared by its ``calls`` etc_law calls): each call's fixed part and set overheads, plus the
     budget priced at the largest ratio of a per-operation cost to the work units the C code
-    charges for it (etcgen/codegen/law_cost.py: the units are the default costs). Every model
+    charges for it (etcgen/law/cost.py: the units are the default costs). Every model
     in ``models`` bounds the measured calls (``admissible_costs``); the smallest bound is
     taken, and its model named."""
-    from etcgen.codegen.law_cost import DEFAULT_COSTS, work_costs
+    from etcgen.law.cost import DEFAULT_COSTS, work_costs
 
     units = work_costs(t)
     ops = ("nodes", "candidates", "coords", "box_pass", "rows")

@@ -11,7 +11,8 @@ from typing import Any
 
 import cffi
 
-ROOT = Path(__file__).resolve().parent.parent
+from etcgen.paths import build_dir
+
 CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-ffp-contract=off"]
 
 
@@ -21,7 +22,7 @@ def build_shared(sources: list[Path], include_dirs: list[Path], name: str) -> Pa
     headers = [f for d in include_dirs for f in sorted(d.glob("*.h"))]
     for f in [*sources, *headers]:
         h.update(f.read_bytes())
-    out = ROOT / "build" / "sil" / f"lib{name}-{h.hexdigest()[:12]}.so"
+    out = build_dir() / "sil" / f"lib{name}-{h.hexdigest()[:12]}.so"
     if not out.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
         cmd = ["gcc", *CFLAGS, "-fPIC", "-shared", "-o", str(out)]

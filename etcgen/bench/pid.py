@@ -41,10 +41,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from etcgen.bench.cbuild import build_shared, load
 from etcgen.config import ThrottleParams
-from sil.cbuild import ROOT, build_shared, load
+from etcgen.paths import firmware_dir
 
-PID_DIR = ROOT / "firmware" / "pid"
+PID_DIR = firmware_dir() / "pid"
 #: of M_C: the integrator supplies the rest. Full compensation overshot (0.16 against 0.12 deg
 #: with 0.7 and D_4 = 1/2); with D_4 = 0.4, 0.7 settled the 2 deg squares in 120 ms, 0.5 in 70 ms
 FRICTION_COMP_SHARE = 0.5

@@ -28,17 +28,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.codegen.law_index import NP, TreeSet, box_code
-from etcgen.codegen.law_tables import (
-    ETC_BAD_INPUT,
-    ETC_OUTSIDE,
+from etcgen.law.index import NP, TreeSet, box_code
+from etcgen.law.tables import (
     KIND_LOWER,
     KIND_STATE,
     KIND_UPPER,
     LawTables,
 )
 from etcgen.synthesis.augmented import I_R, I_TH
-from etcgen.synthesis.law import LawResult
+from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, LawResult
 
 IntArray = NDArray[np.int64]
 #: States x stacked rows evaluated at once (memory ~ 8 bytes each).
@@ -126,7 +124,7 @@ class LawModel:
     def __init__(
         self, tables: LawTables, full_scan: bool = False, budget: int | None = None
     ) -> None:
-        from etcgen.codegen.law_cost import work_costs
+        from etcgen.law.cost import work_costs
 
         self.t = tables
         self.full_scan = full_scan
@@ -315,7 +313,7 @@ class LawModel:
         good, X32, Q = self.t.quant.quantize(X)
         P = np.column_stack([Q, Q[:, I_R] - Q[:, I_TH]])
         X32g = np.where(good[:, None], X32, np.float32(0)).astype(np.float32)
-        level = np.where(good, ETC_OUTSIDE, ETC_BAD_INPUT).astype(np.intp)
+        level = np.where(good, OUTSIDE, BAD_INPUT).astype(np.intp)
         region = np.full(n, -1, dtype=np.intp)
         du_raw: NDArray[Any] = np.zeros(n, dtype=np.int64 if self.fixed else np.float32)
         counts = {op: np.zeros(n, dtype=np.int64) for op in OPS}
@@ -324,7 +322,7 @@ class LawModel:
         in_xi = np.zeros(n, dtype=bool)
         set_end = np.full((n, len(self.t.index.sets)), -1, dtype=np.int64)
         for s, g in enumerate(self.t.index.sets):
-            searched = good & (level == ETC_OUTSIDE) & ~cut
+            searched = good & (level == OUTSIDE) & ~cut
             if s == 1:
                 searched &= in_xi  # level 0 only inside X^I
             idx = np.flatnonzero(searched)

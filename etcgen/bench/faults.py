@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 
 from etcgen.config import ThrottleParams
-from sil.harness import Record, run
-from sil.scenarios import SCENARIOS
-from sil.sensor import AngleSensor
+from etcgen.model.closed_loop import Record, run
+from etcgen.model.scenarios import SCENARIOS
+from etcgen.model.sensor import AngleSensor
 
 FAULT_SEED = 7
 OUTLIER_EVERY = 25  # samples
@@ -111,7 +111,7 @@ class FaultResult:
 
 def run_case(case: FaultCase, name: str, ctrl: Any, p: ThrottleParams) -> FaultResult:
     """One fault case with one controller (``ctrl`` a harness Controller)."""
-    from sil.bench import run_one
+    from etcgen.bench.sil import run_one
 
     sc = SCENARIOS[case.scenario]
     n = len(sc.reference(p.T))
@@ -134,10 +134,10 @@ def run_case(case: FaultCase, name: str, ctrl: Any, p: ThrottleParams) -> FaultR
 def run_faults(
     names: list[str], art: Any, p: ThrottleParams, cases: list[str] | None = None
 ) -> list[FaultResult]:
-    """Every case (or ``cases``) with the controllers ``names`` (tom, pid). The time-optimal
+    """Every case (or ``cases``) with the controllers ``names`` (optimal, pid). The time-optimal
     controller runs as shipped for the sensor faults and the power loss; for the supply drop,
     a plant deviation, with the m_L state on as in the robustness runs."""
-    from sil.bench import make_controllers, robust_controllers
+    from etcgen.bench.sil import make_controllers, robust_controllers
 
     todo = list(FAULTS) if cases is None else cases
     unknown = [c for c in todo if c not in FAULTS]
@@ -155,7 +155,7 @@ def run_faults(
 
 
 def fault_table(results: list[FaultResult]) -> str:
-    from sil.bench import METRIC_HEAD, metric_cells
+    from etcgen.bench.sil import METRIC_HEAD, metric_cells
 
     head = f"{'fault':<13} {'ctrl':<4} {METRIC_HEAD}  fault figures"
     lines = [head, "-" * len(head)]

@@ -41,7 +41,7 @@ from etcgen.geometry import LPStatus, Polytope, ReusableLP
 from etcgen.synthesis.augmented import I_R, I_TH, NXB
 
 if TYPE_CHECKING:
-    from etcgen.codegen.law_tables import Quantizer
+    from etcgen.law.tables import Quantizer
 
 IntArray = NDArray[np.int64]
 
@@ -136,7 +136,7 @@ class LawIndex:
         every listed box of the visited leaves tested, the rows of the boxes that share the
         heaviest point of the leaf's cell evaluated in full; instructions at the measured
         ``law_cost.DEFAULT_COSTS``. ``crude_rows``: all rows of all listed candidates."""
-        from etcgen.codegen.law_cost import DEFAULT_COSTS, static_bound
+        from etcgen.law.cost import DEFAULT_COSTS, static_bound
 
         per = [g.stats() for g in self.sets]
         bound = static_bound(self, self.qmax, DEFAULT_COSTS)

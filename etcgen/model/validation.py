@@ -15,8 +15,8 @@ from numpy.typing import NDArray
 
 from etcgen.config import ThrottleParams
 from etcgen.model.ct import FrictionMode
+from etcgen.model.plant import ThrottlePlant
 from etcgen.model.pwa import PWAModel
-from sil.plant import ThrottlePlant
 
 Array = NDArray[np.float64]
 

@@ -20,12 +20,12 @@ import numpy as np
 
 from etcgen import __version__
 from etcgen.codegen.law_c import CTable, law_sources
-from etcgen.codegen.law_model import c_budget
-from etcgen.codegen.law_tables import STRICT_DELTA, LawTables, build_tables
 from etcgen.codegen.render import render, write_files
 from etcgen.codegen.step_c import step_sources
 from etcgen.codegen.ukf_c import ukf_sources
 from etcgen.config import ThrottleParams, stored_params
+from etcgen.law.model import c_budget
+from etcgen.law.tables import STRICT_DELTA, LawTables, build_tables
 from etcgen.synthesis.artifact import ControllerArtifact
 
 MANIFEST = "manifest.json"

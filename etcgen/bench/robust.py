@@ -103,7 +103,7 @@ def plant_deviation(p: ThrottleParams, q: ThrottleParams) -> dict[str, float]:
 
 
 def misses_robust_bound(row: dict[str, Any]) -> bool:
-    """Whether a scenario run (a ``sil.bench.run_robust`` row) settles later than
+    """Whether a scenario run (a ``etcgen.bench.sil.run_robust`` row) settles later than
     ROBUST_SETTLE_MS or overshoots more than ROBUST_OVERSHOOT_DEG."""
     return bool(
         row["worst_settling_ms"] > ROBUST_SETTLE_MS

@@ -9,7 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from sil.bench import RunResult
+from etcgen.bench.sil import RunResult
 
 
 def plot_scenario(results: list[RunResult], out_dir: Path) -> Path:

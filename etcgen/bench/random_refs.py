@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from etcgen.config import ThrottleParams
-from sil.scenarios import Scenario
+from etcgen.model.scenarios import Scenario
 
 STEP_MIN_DEG, STEP_MAX_DEG = 0.1, 15.0
 DWELL_S = (0.2, 0.3)  # judged steps: enough for settling and the 100 ms steady-state window

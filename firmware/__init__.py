@@ -1,0 +1,1 @@
+"""Hand-written C shipped with etcgen as package data (see README.md here)."""
