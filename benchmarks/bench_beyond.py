@@ -18,6 +18,8 @@ import json
 import time
 from pathlib import Path
 
+import results  # benchmarks/results.py: --results writes docs/results.md
+
 from etcgen.bench.sil import bench_table, run_bench
 from etcgen.config import load_params
 from etcgen.model.scenarios import BEYOND_PAPER
@@ -46,4 +48,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

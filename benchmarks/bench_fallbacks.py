@@ -27,6 +27,7 @@ import argparse
 import time
 
 import numpy as np
+import results  # benchmarks/results.py: --results writes docs/results.md
 
 from etcgen.bench.random_refs import random_reference
 from etcgen.bench.sil import OptimalController, run_one, sources_for
@@ -114,4 +115,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

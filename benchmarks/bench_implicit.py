@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import results  # benchmarks/results.py: --results writes docs/results.md
 from numpy.typing import NDArray
 
 from etcgen.config import load_params
@@ -161,4 +162,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

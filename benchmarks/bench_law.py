@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import results  # benchmarks/results.py: --results writes docs/results.md
 
 from etcgen.codegen.law_runner import build_runner, run_states, time_states
 from etcgen.codegen.mcu import check, check_text, load_profiles
@@ -230,4 +231,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

@@ -16,6 +16,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+import results  # benchmarks/results.py: --results writes docs/results.md
 
 from etcgen.config import load_params
 from etcgen.synthesis import tasks
@@ -79,4 +80,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

@@ -22,6 +22,7 @@ import time
 from itertools import combinations
 
 import numpy as np
+import results  # benchmarks/results.py: --results writes docs/results.md
 
 from etcgen.config import load_params
 from etcgen.geometry import boxes_meet, convex_union
@@ -70,4 +71,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import results  # benchmarks/results.py: --results writes docs/results.md
 
 from etcgen.config import load_params
 from etcgen.synthesis.artifact import load
@@ -76,4 +77,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

@@ -27,6 +27,8 @@ import json
 import time
 from pathlib import Path
 
+import results  # benchmarks/results.py: --results writes docs/results.md
+
 from etcgen.bench.pil import AdversarialSizes, worst_case_report
 from etcgen.bench.sil import sources_for
 from etcgen.config import load_params
@@ -85,4 +87,4 @@ def summary(rep: dict) -> str:  # type: ignore[type-arg]
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import results  # benchmarks/results.py: --results writes docs/results.md
 
 from etcgen.config import load_params
 from etcgen.model.plant import ThrottlePlant
@@ -39,4 +40,4 @@ def main(sim_seconds: float = 100.0, seed: int = 0) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

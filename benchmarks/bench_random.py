@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import results  # benchmarks/results.py: --results writes docs/results.md
+
 from etcgen.bench.metrics import STEP_LIMITS, StepMetrics
 from etcgen.bench.random_refs import random_reference
 from etcgen.bench.sil import CONTROLLERS, make_controllers, run_one
@@ -100,4 +102,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

@@ -24,6 +24,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import results  # benchmarks/results.py: --results writes docs/results.md
+
 from etcgen.bench.robust import (
     DEVIATIONS,
     N_CORNERS,
@@ -136,4 +138,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)

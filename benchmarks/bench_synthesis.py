@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 import time
 
+import results  # benchmarks/results.py: --results writes docs/results.md
+
 from etcgen.config import load_params
 from etcgen.geometry import lp_count, reset_lp_count
 from etcgen.synthesis.augmented import AugmentedSystem
@@ -52,4 +54,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    results.run(main)
