@@ -13,24 +13,18 @@ the UKF's mean carries too. On a drawn plant (``--robust``) M_C is the plant's: 
 maps to the design's s (1 + epsilon) M_C, a presliding one scales by design M_C / plant M_C,
 and the oracle also knows the load torque (the m_L state of the robust runs).
 
-Measured on the default law (2026-12-22), named scenarios: without the prefilter the oracle's
-2 deg steps settle in 15-20 ms with at most 0.049 deg of overshoot where the UKF's overshoot up
-to 0.201 deg; with the paper's prefilter the oracle overshoots at most 0.014 deg, the UKF at
-most 0.089 deg (stairs15).
-
-``--robust FILE`` re-runs, with the oracle, every run of the time-optimal controller that
-missed the robust bound (etcgen.bench.robust.misses_robust_bound) in a bench_robust.py --json file,
-and prints it next to the UKF's figures from the file: what the law does on that plant when the
-estimate is exact. Measured 2026-12-22 (default law, 50 draws): the oracle meets 100 ms /
-0.2 deg on 30 of the 35 runs the UKF misses (every 2 deg one); the 5 it misses too are 15 deg
-stairs on weak motors (K_t 0.81-0.88, R_a 1.07-1.13 of the design), where the law's nominal
-braking is more than the plant has. 35 runs on 2 processes took about 10 minutes.
-The Python step is slow (about half a minute per scenario).
+``--robust FILE`` (a bench_robust.py --json file) re-runs with the oracle every case of the
+time-optimal controller that has a step missing a demand (etcgen.bench.metrics.DEMANDS; of a
+random reference, its first --random-steps steps, the same steps as the file's), on the same
+throttle with its constant load and load step, and splits the UKF's misses into those the law
+meets with the true state (the estimator's) and those it misses too (the law's).
+The Python step is slow: use a few random steps.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -40,9 +34,10 @@ import numpy as np
 import results  # benchmarks/results.py: --results writes docs/results.md
 from numpy.typing import NDArray
 
-from etcgen.bench.metrics import step_metrics
-from etcgen.bench.robust import draw_load, draw_plant, misses_robust_bound
-from etcgen.bench.sil import ROBUST_LOAD_AT_S, robust_params
+from etcgen.bench.metrics import DEMANDS, step_metrics
+from etcgen.bench.random_refs import robust_reference
+from etcgen.bench.robust import draw_load
+from etcgen.bench.sil import ROBUST_LOAD_AT_S, LoadedPlant, robust_params, robust_throttle
 from etcgen.config import ThrottleParams, load_params
 from etcgen.control.step import StepController, artifact_step
 from etcgen.estimation.ukf import UpdateResult
@@ -68,6 +63,7 @@ class OracleEstimator:
         self.n = 3 if m_L_Nm is None else 4  # 3: the step adds no load offset
         self.m_L, self.load_from_s = m_L_Nm or 0.0, load_from_s
         self.volt_per_Nm = design.volt_per_Nm
+        self.m_const = 0.0  # a constant load of the plant (N m), known to the oracle too
         self.k = 0
 
     def init(self, theta_meas_deg: float, u_prev: float = 0.0) -> None:
@@ -91,7 +87,8 @@ class OracleEstimator:
             m_f = float(np.clip(m_f * fr.M_C_Nm / M_plant, -fr.M_C_Nm, fr.M_C_Nm))
         x = [w, pl.theta_deg, m_f]
         if self.n == 4:
-            x.append(self.m_L if self.k * self.design.T >= self.load_from_s else 0.0)
+            step = self.m_L if self.k * self.design.T >= self.load_from_s else 0.0
+            x.append(step + self.m_const)
         return np.array(x)
 
 
@@ -116,48 +113,74 @@ def step_cells(rec: Any) -> str:
     )
 
 
-def one_robust(job: tuple[int, str]) -> tuple[float, float, str]:
-    """The oracle on draw ``job[0]`` (with its load step) in scenario ``job[1]``, as the robust
-    runs: (worst settling ms, worst overshoot deg, the steps)."""
-    draw, name = job
+def one_robust(job: tuple[str, int, int, str, int]) -> list[dict[str, Any]]:
+    """The oracle on throttle ``job[1]`` of kind ``job[0]`` (seed0 ``job[2]``) in case
+    ``job[3]`` (a named scenario with the throttle's load step, or "random": the first
+    ``job[4]`` steps of its random reference), with the throttle's constant load, as the
+    robust runs: the steps' metrics and the demands each misses."""
+    kind, i, seed0, case, k = job
     p = load_params()
     art = cached_synthesis(p)[0]
-    m_L = draw_load(p, draw)
+    t = robust_throttle(p, kind, i, seed0)
+    if case == "random":
+        sc, m_L = robust_reference(p, seed0 + i, k), 0.0
+    else:
+        sc, m_L = SCENARIOS[case], draw_load(p, seed0 + i)
     step = artifact_step(art, "fixed", robust_params(p))
-    plant = ThrottlePlant(draw_plant(p, draw))
-    step.ukf = OracleEstimator(plant, p, m_L, ROBUST_LOAD_AT_S)  # type: ignore[assignment]
+    plant = LoadedPlant(t.params, t.m_L_Nm)
+    oracle = OracleEstimator(plant, p, m_L, ROBUST_LOAD_AT_S)
+    oracle.m_const = t.m_L_Nm
+    step.ukf = oracle  # type: ignore[assignment]
     rec = run(
         StepController(step),
-        SCENARIOS[name],
+        sc,
         p,
         plant=plant,
         m_L_Nm=m_L,
         load_from_s=ROBUST_LOAD_AT_S,
     )
-    steps = step_metrics(rec)
-    settle = max(1e3 * s.settling_s for s in steps)
-    return settle, max(s.overshoot_deg for s in steps), step_cells(rec)
+    return [
+        {**dataclasses.asdict(s), "violations": DEMANDS.violations(s)} for s in step_metrics(rec)
+    ]
 
 
-def robust_misses(path: Path, jobs: int) -> None:
-    rows = json.loads(path.read_text())["rows"]
-    missed = [r for r in rows if r["controller"] == "optimal" and misses_robust_bound(r)]
+def robust_misses(path: Path, jobs: int, random_steps: int) -> None:
+    """The oracle split of a bench_robust.py --json file: of the time-optimal controller's steps
+    that miss a demand (within the first ``random_steps`` of each random reference), those the
+    same law meets with the true state (the estimator's) and those it misses too (the law's)."""
+    rob = json.loads(path.read_text())
+    kind = rob.get("kind", "draws")
+    rows = [r for r in rob["rows"] if r["controller"] == "optimal"]
+    work, picked = [], []
+    for r in rows:
+        steps = r["steps"][:random_steps] if r["case"] == "random" else r["steps"]
+        if any(s["violations"] for s in steps):
+            work.append((kind, r["draw"], rob.get("seed0", 0), r["case"], random_steps))
+            picked.append((r, steps))
     print(
-        f"{len(missed)} optimal runs miss the robust bound in {path}; settling ms / overshoot deg"
+        f"{len(work)} optimal runs with a step missing a demand in {path} (random references: "
+        f"their first {random_steps} steps); the oracle re-runs them"
     )
-    fixed = 0
+    est = law = 0
     with ProcessPoolExecutor(jobs) as ex:
-        work = [(r["draw"], r["scenario"]) for r in missed]
-        for r, (settle, over, cells) in zip(missed, ex.map(one_robust, work), strict=True):
-            ok = not misses_robust_bound({"worst_settling_ms": settle, "worst_overshoot_deg": over})
-            fixed += ok
+        for (r, steps), ora in zip(picked, ex.map(one_robust, work), strict=True):
+            for s, o in zip(steps, ora, strict=False):
+                if not s["violations"]:
+                    continue
+                if o["violations"]:
+                    law += 1
+                else:
+                    est += 1
             print(
-                f"draw {r['draw']:3d} {r['scenario']:<18} ukf {r['worst_settling_ms']:5.0f} / "
-                f"{r['worst_overshoot_deg']:.3f}  oracle {settle:5.0f} / {over:.3f}"
-                f"{'' if ok else '  (misses too)'}  {cells}",
+                f"{r['label']:<14} {r['case']:<18} ukf misses "
+                f"{sum(bool(s['violations']) for s in steps)}/{len(steps)}, oracle "
+                f"{sum(bool(o['violations']) for o in ora[: len(steps)])}/{len(steps)}",
                 flush=True,
             )
-    print(f"the oracle meets the bound on {fixed} of {len(missed)}")
+    print(
+        f"of {est + law} steps the UKF misses, the oracle meets {est} (the estimator's) and "
+        f"misses {law} too (the law's)"
+    )
 
 
 def main() -> None:
@@ -166,9 +189,12 @@ def main() -> None:
     ap.add_argument("--prefilter", choices=("on", "off"), default="on")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--robust", type=Path, metavar="FILE", help="bench_robust.py --json output")
+    ap.add_argument(
+        "--random-steps", type=int, default=20, help="with --robust: random steps re-run"
+    )
     args = ap.parse_args()
     if args.robust is not None:
-        robust_misses(args.robust, args.jobs)
+        robust_misses(args.robust, args.jobs, args.random_steps)
         return
     jobs = [(n, e, args.prefilter == "on") for n in args.scenario for e in ("ukf", "oracle")]
     print(f"prefilter {args.prefilter}; step size deg: settling ms / overshoot deg")

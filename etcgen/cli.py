@@ -109,7 +109,24 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--prefilter", metavar="ALPHA|off", default=None, help="override the prefilter")
     b.add_argument("--plot", metavar="DIR", default=None, help="one PNG per scenario")
     b.add_argument(
-        "--robust", type=int, default=0, metavar="N", help="N seeded plant draws with load steps"
+        "--robust",
+        type=int,
+        default=0,
+        metavar="N",
+        help="N throttles of the spread (etcgen.bench.robust), every step judged by every demand",
+    )
+    b.add_argument(
+        "--robust-kind",
+        choices=("draws", "edges", "corners"),
+        default="draws",
+        help="with --robust: seeded draws, each factor alone at each edge, or the motor corners",
+    )
+    b.add_argument(
+        "--random-steps",
+        type=int,
+        default=0,
+        metavar="K",
+        help="with --robust: K seeded random reference steps per throttle besides the scenarios",
     )
     b.add_argument(
         "--faults",
@@ -403,18 +420,15 @@ def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     if args.faults:
         return _sil_faults(args, names, p, art)
     if args.robust:
-        from etcgen.bench.sil import run_robust
+        from etcgen.bench.sil import robust_table, run_robust
 
-        rob = run_robust(args.robust, names, p, art)
+        if args.random_steps < 0:
+            raise ConfigError(f"--random-steps {args.random_steps}: a number of steps >= 0")
+        rob = run_robust(
+            args.robust, names, p, art, kind=args.robust_kind, random_steps=args.random_steps
+        )
         if not args.json:
-            for name, w in rob["worst"].items():
-                print(
-                    f"{name}: {args.robust} plants, worst settling "
-                    f"{w['worst_settling_ms']:.1f} ms, "
-                    f"overshoot {w['worst_overshoot_deg']:.3f} deg, current excess "
-                    f"{100 * w['current_excess']:+.1f} %, speed excess "
-                    f"{100 * w['speed_excess']:+.1f} %, fallback samples {w['fallback_samples']}"
-                )
+            print(robust_table(rob))
         return rob
     try:
         results = run_bench(scenarios, names, p, art, plant)

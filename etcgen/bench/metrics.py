@@ -5,12 +5,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from etcgen.model.closed_loop import Record
 
 SS_WINDOW_S = 0.1  # steady state: the last 100 ms of each dwell
 SETTLE_BAND_DEG = 0.1
 SETTLE_BAND_SHARE = 0.02
+#: a limit cycle at rest turns the voltage back at least this often in the 100 ms window
+LIMIT_CYCLE_REVERSALS = 4
+
+
+def reversals(u: NDArray[np.float64]) -> int:
+    """How often the sequence ``u`` turns back (sign changes of its nonzero differences)."""
+    du = np.diff(u)
+    du = du[du != 0.0]
+    return int(np.count_nonzero(np.sign(du[1:]) != np.sign(du[:-1])))
 
 
 @dataclass(frozen=True)
@@ -21,6 +31,18 @@ class StepMetrics:
     overshoot_deg: float  # largest excursion beyond theta_ss, away from where the plate was
     ss_error_deg: float  # |r - theta_ss|
     u_p2p_ss_V: float  # peak-to-peak voltage over the steady-state window
+    u_reversals_ss: int = 0  # times the voltage turns back over the steady-state window
+    max_current_A: float = 0.0  # true |i_a| over the dwell, every integration step
+    max_omega_rad_s: float = 0.0  # true |omega_m| over the dwell, every integration step
+
+    @property
+    def limit_cycle(self) -> bool:
+        """A limit cycle at rest: the voltage keeps moving over the steady-state window (more
+        than the demand's 10 mV peak-to-peak) and turns back at least LIMIT_CYCLE_REVERSALS
+        times, which a slow correction or the tail of a settling does not."""
+        return (
+            self.u_p2p_ss_V > STEP_LIMITS.u_p2p_V and self.u_reversals_ss >= LIMIT_CYCLE_REVERSALS
+        )
 
 
 def step_metrics(rec: Record) -> list[StepMetrics]:
@@ -47,7 +69,15 @@ def step_metrics(rec: Record) -> list[StepMetrics]:
         u_ss = rec.u[k1 - n_ss : k1]
         out.append(
             StepMetrics(
-                k0 * rec.T, step, settle, over, abs(float(r[k0]) - th_ss), float(np.ptp(u_ss))
+                k0 * rec.T,
+                step,
+                settle,
+                over,
+                abs(float(r[k0]) - th_ss),
+                float(np.ptp(u_ss)),
+                reversals(u_ss),
+                float(rec.max_abs_current[k0:k1].max()),
+                float(rec.max_abs_omega[k0:k1].max()),
             )
         )
     return out
@@ -87,3 +117,43 @@ class StepLimits:
 
 
 STEP_LIMITS = StepLimits()
+
+
+@dataclass(frozen=True)
+class Demands:
+    """The demands of Sec. II-A on every step of a throttle of the spread (the robustness
+    bench): settling within 100 ms (demand 1), overshoot 0.2 deg (demand 2; 0.1 deg on the
+    nominal plant), steady-state error 0.155 deg (demand 1's 0.1 deg behind a 0.11 deg
+    quantiser), u peak-to-peak 10 mV over the dwell's last 100 ms (demand 3: no limit cycle
+    at rest), true |i_a| <= 2 A and |omega_m| <= 150 rad/s (demand 4, the design margins)."""
+
+    settling_s: float = 0.100
+    overshoot_deg: float = 0.2
+    overshoot_nominal_deg: float = 0.1
+    ss_error_deg: float = 0.155
+    u_p2p_V: float = 0.010
+    i_a_max_A: float = 2.0
+    omega_max_rad_s: float = 150.0
+
+    NAMES = ("settling", "overshoot", "ss_error", "u_p2p", "current", "speed")
+
+    def violations(self, s: StepMetrics, nominal: bool = False) -> list[str]:
+        """The demands ``s`` misses (of NAMES); ``nominal``: the nominal plant's overshoot."""
+        over = self.overshoot_nominal_deg if nominal else self.overshoot_deg
+        out = []
+        if s.settling_s > self.settling_s + 1e-9:
+            out.append("settling")
+        if s.overshoot_deg > over:
+            out.append("overshoot")
+        if s.ss_error_deg > self.ss_error_deg:
+            out.append("ss_error")
+        if s.u_p2p_ss_V > self.u_p2p_V:
+            out.append("u_p2p")
+        if s.max_current_A > self.i_a_max_A:
+            out.append("current")
+        if s.max_omega_rad_s > self.omega_max_rad_s:
+            out.append("speed")
+        return out
+
+
+DEMANDS = Demands()

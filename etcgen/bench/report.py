@@ -14,7 +14,7 @@ from typing import Any
 
 from etcgen import __version__
 from etcgen.bench.faults import FaultResult, run_faults
-from etcgen.bench.sil import RunResult, run_bench, run_robust
+from etcgen.bench.sil import RunResult, robust_table, run_bench, run_robust
 from etcgen.config import ThrottleParams
 from etcgen.model.scenarios import SCENARIOS
 from etcgen.synthesis.artifact import ControllerArtifact
@@ -141,6 +141,8 @@ def robust_rows(rob: dict[str, Any]) -> list[list[Any]]:
         [
             name,
             rob["draws"],
+            f"{w['steps_ok']}/{w['steps']}",
+            w["limit_cycles"],
             w["worst_settling_ms"],
             w["worst_overshoot_deg"],
             100.0 * w["current_excess"],
@@ -191,7 +193,8 @@ def write_report(
         "faults": fault_rows(runs["faults"]),
         "robust": robust_rows(runs["robust"]) if runs["robust"] else [],
     }
-    (out / "index.html").write_text(_page(art, p, tables, plots))
+    rtext = robust_table(runs["robust"]) if runs["robust"] else ""
+    (out / "index.html").write_text(_page(art, p, tables, plots, rtext))
     data = {
         "etcgen_version": __version__,
         "artifact_sha256": art.digest(),
@@ -215,7 +218,11 @@ STYLE = (
 
 
 def _page(
-    art: ControllerArtifact, p: ThrottleParams, t: dict[str, list[list[Any]]], plots: list[str]
+    art: ControllerArtifact,
+    p: ThrottleParams,
+    t: dict[str, list[list[Any]]],
+    plots: list[str],
+    robust_text: str = "",
 ) -> str:
     parts = [
         f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>etcgen SIL report</title>"
@@ -249,11 +256,15 @@ def _page(
     ]
     if t["robust"]:
         parts += [
-            "<h2>Robustness (seeded plant draws with load steps)</h2>",
+            "<h2>Robustness (throttles of the spread with load steps)</h2><p>Every step "
+            "judged by every demand of Sec. II-A (etcgen.bench.metrics.DEMANDS); the tables "
+            "below give the steps missing a demand per deviation third or per throttle.</p>",
             _table(
                 [
                     "ctrl",
-                    "draws",
+                    "throttles",
+                    "steps meeting every demand",
+                    "limit cycles at rest",
                     "worst settle ms",
                     "worst overshoot deg",
                     "current excess %",
@@ -262,6 +273,7 @@ def _page(
                 ],
                 t["robust"],
             ),
+            f"<pre>{html.escape(robust_text)}</pre>",
         ]
     parts.append("<h2>Plots</h2>")
     parts += [f"<h3>{html.escape(n)}</h3><img src='{html.escape(n)}'>" for n in plots]

@@ -20,12 +20,27 @@ from numpy.typing import NDArray
 
 import etcgen
 from etcgen.bench.cstep import CStep
-from etcgen.bench.metrics import StepMetrics, step_metrics
+from etcgen.bench.metrics import DEMANDS, StepMetrics, step_metrics
 from etcgen.bench.pid import PidController
+from etcgen.bench.random_refs import robust_reference
+from etcgen.bench.robust import (
+    DEVIATIONS,
+    EDGES,
+    N_CORNERS,
+    Throttle,
+    corner_plant,
+    describe_corner,
+    deviation_thirds,
+    draw_load,
+    draw_plant,
+    edge_plant,
+    plant_deviation,
+)
 from etcgen.config import ThrottleParams
 from etcgen.kit.emit import emit
 from etcgen.model.closed_loop import Record, run
-from etcgen.model.scenarios import Scenario
+from etcgen.model.plant import SampleTrace, ThrottlePlant
+from etcgen.model.scenarios import SCENARIOS, Scenario
 from etcgen.model.sensor import AngleSensor
 from etcgen.paths import build_dir
 from etcgen.synthesis.artifact import ControllerArtifact
@@ -163,9 +178,21 @@ def run_one(
     m_L_Nm: float = 0.0,
     load_from_s: float = 0.0,
     power_loss_from_s: float | None = None,
+    const_load_Nm: float = 0.0,
 ) -> RunResult:
+    """``scenario`` with one controller on the plant ``plant_params`` (default: the design),
+    a load step ``m_L_Nm`` from ``load_from_s`` and a constant load ``const_load_Nm``."""
+    plant = LoadedPlant(params if plant_params is None else plant_params, const_load_Nm)
     rec = run(
-        controller, scenario, params, plant_params, sensor, m_L_Nm, load_from_s, power_loss_from_s
+        controller,
+        scenario,
+        params,
+        plant_params,
+        sensor,
+        m_L_Nm,
+        load_from_s,
+        power_loss_from_s,
+        plant,
     )
     levels: dict[int, int] = {}
     governed = 0
@@ -260,31 +287,121 @@ def bench_table(results: list[RunResult]) -> str:
     return "\n".join(lines)
 
 
-#: The scenarios of the robustness runs: 2-degree squares and stairs, the 15-degree stairs.
+#: The named scenarios of the robustness runs: 2-degree squares and stairs, the 15-degree stairs.
 ROBUST_SCENARIOS = ("square2_below_lh", "stairs2_above_lh", "stairs15")
 #: The load step of a robustness run comes this long after the start (plate at rest).
 ROBUST_LOAD_AT_S = 0.05
+#: The kinds of throttles ``run_robust`` runs on: seeded draws of the spread, each factor alone
+#: at each edge (``robust.EDGES``), the corners of the motor box.
+ROBUST_PLANTS = ("draws", "edges", "corners")
 
 
 def robust_params(params: ThrottleParams) -> ThrottleParams:
-    """The time-optimal controller's parameters off the nominal plant: the UKF's m_L state on
-    (it takes up a load torque and any steady torque error of the model)."""
+    """The time-optimal controller's parameters with the UKF's m_L state on (it takes up a
+    load torque and any steady torque error of the model): a fault case's variant."""
     return params.replace("ukf", load_state=True)
 
 
 def robust_controllers(
-    controllers: list[str],
-    art: ControllerArtifact | None,
-    params: ThrottleParams,
-    as_configured: bool = False,
+    controllers: list[str], art: ControllerArtifact | None, params: ThrottleParams
 ) -> dict[str, Any]:
-    """The controllers of the robustness runs: the time-optimal one with ``robust_params``,
-    or with the parameter file's own estimator if ``as_configured``."""
+    """The controllers with the time-optimal one on ``robust_params``."""
     ctrl: dict[str, Any] = {}
     for name in controllers:
-        optimal = name == "optimal" and not as_configured
-        ctrl.update(make_controllers([name], art, robust_params(params) if optimal else params))
+        p = robust_params(params) if name == "optimal" else params
+        ctrl.update(make_controllers([name], art, p))
     return ctrl
+
+
+class LoadedPlant(ThrottlePlant):
+    """The CT plant with a constant load torque (motor side) on top of the run's load step,
+    at rest from the start too (airflow on the plate)."""
+
+    def __init__(self, params: ThrottleParams, m_L_Nm: float) -> None:
+        super().__init__(params)
+        self.m_const = m_L_Nm
+
+    def reset_at_rest(self, theta_deg: float, u: float = 0.0, m_L: float = 0.0) -> None:
+        super().reset_at_rest(theta_deg, u, m_L + self.m_const)
+
+    def step(self, u: float, m_L: float = 0.0, duration: float | None = None) -> SampleTrace:
+        return super().step(u, m_L + self.m_const, duration)
+
+
+def robust_throttle(params: ThrottleParams, kind: str, i: int, seed0: int = 0) -> Throttle:
+    """Throttle ``i`` of ``kind`` (ROBUST_PLANTS): draw seed0 + i, edge i, corner i."""
+    if kind == "draws":
+        return draw_plant(params, seed0 + i)
+    if kind == "edges":
+        return edge_plant(params, EDGES[i])
+    if kind == "corners":
+        return corner_plant(params, i)
+    raise ValueError(f"unknown plant kind {kind!r}; allowed: {', '.join(ROBUST_PLANTS)}")
+
+
+def robust_count(kind: str, n: int) -> int:
+    """How many throttles ``run_robust`` runs for ``kind`` and a requested ``n``: n draws, all
+    the edges or corners (n ignored)."""
+    return {"draws": n, "edges": len(EDGES), "corners": N_CORNERS}[kind]
+
+
+def judge_steps(steps: list[StepMetrics], nominal: bool = False) -> dict[str, Any]:
+    """Every step against every demand (``metrics.DEMANDS``): steps, those meeting all, the
+    misses per demand and the limit cycles at rest."""
+    miss = {d: 0 for d in DEMANDS.NAMES}
+    ok = 0
+    for s in steps:
+        v = DEMANDS.violations(s, nominal)
+        ok += not v
+        for d in v:
+            miss[d] += 1
+    return {
+        "n": len(steps),
+        "ok": ok,
+        "miss": miss,
+        "limit_cycles": sum(s.limit_cycle for s in steps),
+    }
+
+
+def _robust_job(job: tuple[Any, ...]) -> list[dict[str, Any]]:
+    """One throttle of ``run_robust``: every case with every controller (a worker's unit)."""
+    params, kind, i, seed0, src, names, random_steps, scenarios = job
+    ctrl: dict[str, Any] = {}
+    for name in names:
+        if name == "optimal":
+            ctrl[name] = OptimalController(src, params.design.m_f_scale)
+        else:
+            ctrl.update(make_controllers([name], None, params))
+    t = robust_throttle(params, kind, i, seed0)
+    m_L = draw_load(params, seed0 + i)
+    label = {"draws": f"draw {seed0 + i}", "edges": EDGES[i] if kind == "edges" else ""}.get(
+        kind, describe_corner(i)
+    )
+    cases: list[tuple[Scenario, float]] = [(SCENARIOS[n], m_L) for n in scenarios]
+    if random_steps:
+        cases.insert(0, (robust_reference(params, seed0 + i, random_steps), 0.0))
+    rows = []
+    for sc, load_step in cases:
+        for name, c in ctrl.items():
+            res = run_one(
+                name, c, sc, params, t.params, None, load_step, ROBUST_LOAD_AT_S, None, t.m_L_Nm
+            )
+            s = res.summary()
+            for st, d in zip(s["steps"], res.steps, strict=True):
+                st["limit_cycle"] = d.limit_cycle
+                st["violations"] = DEMANDS.violations(d)
+            rows.append(
+                {
+                    "draw": i,
+                    "label": label,
+                    "case": "random" if sc.name.startswith("random") else sc.name,
+                    "m_L_Nm": load_step,
+                    "plant": plant_deviation(params, t),
+                    **judge_steps(res.steps),
+                    **s,
+                }
+            )
+    return rows
 
 
 def run_robust(
@@ -293,34 +410,41 @@ def run_robust(
     params: ThrottleParams,
     art: ControllerArtifact | None,
     seed0: int = 0,
-    corners: bool = False,
-    as_configured: bool = False,
+    kind: str = "draws",
+    random_steps: int = 0,
+    scenarios: tuple[str, ...] = ROBUST_SCENARIOS,
+    jobs: int = 1,
+    indices: list[int] | None = None,
 ) -> dict[str, Any]:
-    """N seeded plant draws (``etcgen.bench.robust``) with a +-20 % M_C load step each, on
-    ROBUST_SCENARIOS; the time-optimal controller runs with the m_L state on (with
-    ``as_configured``: with the estimator of ``params`` as it is). With ``corners``
-    the plants are the first N of the 16 corners of the motor box (``robust.corner_plant``)
-    instead of draws, the load steps drawn as for the draws. Returns the worst figures per
-    controller and the per-plant rows."""
-    from etcgen.bench.robust import corner_plant, draw_load, draw_plant, plant_deviation
-    from etcgen.model.scenarios import SCENARIOS
-
-    ctrl = robust_controllers(controllers, art, params, as_configured)
+    """The controllers, as the parameter file configures them, on throttles of the spread
+    (``etcgen.bench.robust``): ``kind`` "draws" (N seeded draws), "edges" (each factor alone
+    at each edge) or "corners" (the motor box). On each throttle, with its constant load: the
+    named ``scenarios`` with a +-20 % M_C load step at ROBUST_LOAD_AT_S, and with
+    ``random_steps`` > 0 that many seeded random steps (``random_refs.robust_reference``).
+    Every step is judged by every demand (``judge_steps``). ``jobs`` worker processes (one
+    throttle each); ``indices``: only those throttles of the kind. Returns the worst figures
+    and the step totals per controller, and one row per throttle, case and controller."""
+    count = robust_count(kind, n)
+    todo = list(range(count)) if indices is None else list(indices)
+    if any(not 0 <= i < count for i in todo):
+        raise ValueError(f"throttle indices {todo}: allowed range [0, {count - 1}]")
+    src = sources_for(art, params) if "optimal" in controllers and art is not None else None
+    if "optimal" in controllers and src is None:
+        raise ValueError("the time-optimal controller needs an artifact")
+    work = [(params, kind, i, seed0, src, controllers, random_steps, scenarios) for i in todo]
     rows: list[dict[str, Any]] = []
-    for i in range(n):
-        plant = corner_plant(params, i) if corners else draw_plant(params, seed0 + i)
-        m_L = draw_load(params, seed0 + i)
-        for sc_name in ROBUST_SCENARIOS:
-            sc = SCENARIOS[sc_name]
-            for name, c in ctrl.items():
-                res = run_one(name, c, sc, params, plant, None, m_L, ROBUST_LOAD_AT_S)
-                s = res.summary()
-                rows.append(
-                    {"draw": i, "m_L_Nm": m_L, "plant": plant_deviation(params, plant), **s}
-                )
+    if jobs > 1 and len(todo) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(jobs, len(todo))) as ex:
+            for part in ex.map(_robust_job, work):
+                rows += part
+    else:
+        for w in work:
+            rows += _robust_job(w)
     worst: dict[str, Any] = {}
     lim = params.limits
-    for name in ctrl:
+    for name in controllers:
         mine = [r for r in rows if r["controller"] == name]
         worst[name] = {
             "worst_settling_ms": max(r["worst_settling_ms"] for r in mine),
@@ -328,5 +452,65 @@ def run_robust(
             "current_excess": max(r["max_current_A"] for r in mine) / lim.i_a_max_A - 1.0,
             "speed_excess": max(r["max_omega_rad_s"] for r in mine) / lim.omega_max_rad_s - 1.0,
             "fallback_samples": sum(r["fallback_samples"] for r in mine),
+            "steps": sum(r["n"] for r in mine),
+            "steps_ok": sum(r["ok"] for r in mine),
+            "limit_cycles": sum(r["limit_cycles"] for r in mine),
+            "miss": {d: sum(r["miss"][d] for r in mine) for d in DEMANDS.NAMES},
         }
-    return {"draws": n, "worst": worst, "rows": rows}
+    return {
+        "draws": count,
+        "kind": kind,
+        "seed0": seed0,
+        "indices": todo,
+        "worst": worst,
+        "rows": rows,
+    }
+
+
+def robust_table(rob: dict[str, Any]) -> str:
+    """Per controller: steps meeting every demand, misses per demand, limit cycles at rest,
+    the worst figures; then per throttle (edges and corners) or per deviation third (draws)
+    the share of steps meeting every demand."""
+    names = list(rob["worst"])
+    lines = []
+    for name, w in rob["worst"].items():
+        miss = ", ".join(f"{d} {k}" for d, k in w["miss"].items())
+        pct = 100.0 * w["steps_ok"] / max(1, w["steps"])
+        lines.append(
+            f"{name}: {w['steps_ok']}/{w['steps']} steps meet every demand ({pct:.1f} %); "
+            f"limit cycles at rest {w['limit_cycles']}; missed: {miss}"
+        )
+        lines.append(
+            f"  worst settling {w['worst_settling_ms']:.0f} ms, overshoot "
+            f"{w['worst_overshoot_deg']:.3f} deg, current excess "
+            f"{100 * w['current_excess']:+.1f} %, speed excess {100 * w['speed_excess']:+.1f} %, "
+            f"fallback samples {w['fallback_samples']}"
+        )
+    rows = rob["rows"]
+    if rob["kind"] == "draws":
+        lines.append("steps missing a demand / steps, by the third of each deviation:")
+        th = {c: deviation_thirds(rows, c, lambda r: r["n"] - r["ok"], DEVIATIONS) for c in names}
+        lines.append(
+            f"{'deviation':<14}" + "".join(f" {c + ' low / mid / high':>36}" for c in names)
+        )
+        for dev in DEVIATIONS:
+            cells = [" / ".join(f"{m}/{k}" for m, k in th[c][dev]) for c in names]
+            lines.append(f"{dev:<14}" + "".join(f" {cell:>36}" for cell in cells))
+    else:
+        lines.append(
+            f"{'throttle':<14}"
+            + "".join(f" {c + ' ok/steps  lc  worst ms/deg':>38}" for c in names)
+        )
+        for i in rob["indices"]:
+            cells = []
+            label = ""
+            for c in names:
+                mine = [r for r in rows if r["draw"] == i and r["controller"] == c]
+                label = mine[0]["label"]
+                ok, tot = sum(r["ok"] for r in mine), sum(r["n"] for r in mine)
+                lc = sum(r["limit_cycles"] for r in mine)
+                ws = max(r["worst_settling_ms"] for r in mine)
+                wo = max(r["worst_overshoot_deg"] for r in mine)
+                cells.append(f"{ok:>4}/{tot:<4} {lc:>3}  {ws:>4.0f}/{wo:.3f}")
+            lines.append(f"{label:<14}" + "".join(f" {cell:>38}" for cell in cells))
+    return "\n".join(lines)

@@ -13,16 +13,19 @@ from etcgen.bench.metrics import step_metrics
 from etcgen.bench.pid import D4_RATIO, PidController, damping_optimum
 from etcgen.bench.robust import (
     DEVIATIONS,
+    EDGES,
     N_CORNERS,
-    REL_MOTOR,
     ROBUST_OVERSHOOT_DEG,
+    Spread,
     corner_plant,
     describe_corner,
     deviation_thirds,
     draw_plant,
+    draw_throttle,
+    edge_plant,
     plant_deviation,
 )
-from etcgen.config import ThrottleParams, load_params
+from etcgen.config import ConfigError, ThrottleParams, load_params
 from etcgen.model.closed_loop import Record, run
 from etcgen.model.scenarios import LEAD_S, SCENARIOS, select
 
@@ -156,29 +159,115 @@ def test_cached_sources_follow_the_templates_the_emitter_reads(tmp_path: Path) -
     assert _codegen_stamp(copy) != before
 
 
-def test_plant_draws_stay_in_the_box_and_return_to_limp_home() -> None:
-    """Seeded draws: every motor factor within +-20 %, the spring's preloads above M_C (so the
-    plate returns to LH), theta_LH within +-0.2 deg; the same seed gives the same plant."""
-    for seed in range(20):
-        q = draw_plant(P, seed)
-        f = _motor_factors(q)
-        assert np.all(np.abs(f - 1.0) <= REL_MOTOR + 1e-12), (seed, f)
+def test_throttle_draws_stay_in_the_spread_and_return_to_limp_home() -> None:
+    """Seeded draws: every factor within its range of the spread (the issue's figures, written
+    here independently), both preloads above the drawn M_C (the spring returns the plate to
+    LH), the constant load within +-0.8 mN m; the same generator state, the same throttle."""
+    box = {
+        "R_a": (0.85, 1.35),
+        "K": (0.88, 1.05),
+        "J": (0.9, 1.15),
+        "M_C": (0.75, 1.2),
+        "above_preload": (0.9, 1.1),
+        "below_preload": (0.9, 1.1),
+        "above_slope": (0.85, 1.15),
+        "below_slope": (0.85, 1.15),
+        "sigma1": (0.5, 1.5),
+        "theta_LH_deg": (-0.25, 0.25),
+        "load_Nm": (-0.0008, 0.0008),
+    }
+    rng = np.random.default_rng(5)
+    seen = {n: [] for n in box}
+    for _ in range(200):
+        t = draw_throttle(P, rng)
+        q = t.params
         assert min(q.spring.above_preload_Nm, q.spring.below_preload_Nm) > q.friction.M_C_Nm
-        assert abs(q.spring.theta_LH_deg - P.spring.theta_LH_deg) <= 0.2
+        assert q.motor.K_v_V_s_per_rad / P.motor.K_v_V_s_per_rad == pytest.approx(
+            q.motor.K_t_Nm_per_A / P.motor.K_t_Nm_per_A
+        )
+        for n, v in plant_deviation(P, t).items():
+            lo, hi = box[n]
+            assert lo - 1e-12 <= v <= hi + 1e-12, (n, v)
+            seen[n].append(v)
+    for n, (lo, hi) in box.items():  # uniform: each factor comes near both edges
+        v = np.array(seen[n])
+        assert v.min() < lo + 0.1 * (hi - lo) and v.max() > hi - 0.1 * (hi - lo), n
+    # independent: the drawn R_a says nothing about the drawn K
+    assert abs(np.corrcoef(seen["R_a"], seen["K"])[0, 1]) < 0.2
     assert draw_plant(P, 7) == draw_plant(P, 7) and draw_plant(P, 7) != draw_plant(P, 8)
 
 
-def test_plant_deviation_reports_the_drawn_factors() -> None:
-    """The design against itself deviates nowhere; a corner's motor factors are its +-20 %."""
-    assert plant_deviation(P, P) == {n: (0.0 if n == "theta_LH_deg" else 1.0) for n in DEVIATIONS}
-    d = plant_deviation(P, corner_plant(P, 0b0101))  # J+, K-, R_a+, M_C-
-    expected = [1 + REL_MOTOR, 1 - REL_MOTOR, 1 + REL_MOTOR, 1 - REL_MOTOR]
-    assert [d["J"], d["K"], d["R_a"], d["M_C"]] == pytest.approx(expected)
-    q = draw_plant(P, 3)
-    assert d != plant_deviation(P, q)
-    assert plant_deviation(P, q)["theta_LH_deg"] == pytest.approx(
-        q.spring.theta_LH_deg - P.spring.theta_LH_deg
+def test_draws_redraw_a_throttle_whose_spring_cannot_return_to_limp_home() -> None:
+    """With M_C's range reaching past the preloads' lower edge, some raw draws would leave a
+    preload at or below M_C: those are redrawn, so M_C ends up below both preloads always, and
+    the high-M_C draws pair with high preloads."""
+    wide = Spread(M_C=(0.9, 1.2))
+    rng = np.random.default_rng(1)
+    ts = [draw_throttle(P, rng, wide) for _ in range(100)]
+    for t in ts:
+        q = t.params
+        assert min(q.spring.above_preload_Nm, q.spring.below_preload_Nm) > q.friction.M_C_Nm
+    mc = np.array([plant_deviation(P, t)["M_C"] for t in ts])
+    assert mc.max() > 1.1  # not all high-M_C draws rejected
+
+
+def test_each_edge_is_one_factor_alone_at_its_edge() -> None:
+    """Edge R_a+ is the design with R_a x 1.35 only; M_C+ takes both preloads at x 1.1 (else the
+    spring could not return the plate); preload- takes M_C x 0.75; every edge is admissible."""
+    assert len(EDGES) == 18
+    d = plant_deviation(P, edge_plant(P, "R_a+"))
+    assert d["R_a"] == pytest.approx(1.35)
+    assert all(
+        d[n] == pytest.approx(0.0 if n in ("theta_LH_deg", "load_Nm") else 1.0)
+        for n in DEVIATIONS
+        if n != "R_a"
     )
+    m = plant_deviation(P, edge_plant(P, "M_C+"))
+    assert (m["M_C"], m["above_preload"], m["below_preload"]) == pytest.approx((1.2, 1.1, 1.1))
+    pl = plant_deviation(P, edge_plant(P, "preload-"))
+    assert (pl["M_C"], pl["above_preload"], pl["below_preload"]) == pytest.approx((0.75, 0.9, 0.9))
+    assert edge_plant(P, "load_Nm-").m_L_Nm == pytest.approx(-0.0008)
+    assert plant_deviation(P, edge_plant(P, "theta_LH_deg+"))["theta_LH_deg"] == pytest.approx(0.25)
+    for label in EDGES:
+        q = edge_plant(P, label).params
+        assert min(q.spring.above_preload_Nm, q.spring.below_preload_Nm) > q.friction.M_C_Nm
+    with pytest.raises(ValueError, match="unknown edge"):
+        edge_plant(P, "R_a")
+
+
+@pytest.mark.parametrize(
+    ("spread", "match"),
+    [
+        (Spread(R_a=(1.2, 1.1)), r"spread\.R_a = \[1\.2, 1\.1\]: an empty range"),
+        (Spread(load_Nm=(0.001, -0.001)), r"spread\.load_Nm .*empty range"),
+        (Spread(J=(0.0, 1.1)), r"spread\.J .*factors must be > 0"),
+        (Spread(M_C=(0.75, 1.25)), r"spread\.M_C upper edge 1\.25.*allowed: < 1\.21"),
+        (Spread(preload=(0.7, 1.1), M_C=(0.95, 1.1)), r"spread\.preload lower edge 0\.7.*> 0\.8"),
+    ],
+)
+def test_an_inconsistent_spread_is_rejected_naming_field_and_range(
+    spread: Spread, match: str
+) -> None:
+    """An empty range, a factor <= 0, or an M_C edge that a preload edge cannot exceed (the
+    default file: M_C 6.86 mN m, preloads 7.6 mN m, so M_C's upper edge must stay below
+    1.1 x 7.6 / 6.86 = 1.219 and the preloads' lower edge above 0.95 x 6.86 / 7.6 = 0.857)."""
+    with pytest.raises(ConfigError, match=match):
+        draw_throttle(P, np.random.default_rng(0), spread)
+
+
+def test_plant_deviation_reports_the_drawn_factors() -> None:
+    """The design against itself deviates nowhere; a corner's motor factors are its edges."""
+    assert plant_deviation(P, P) == {
+        n: (0.0 if n in ("theta_LH_deg", "load_Nm") else 1.0) for n in DEVIATIONS
+    }
+    d = plant_deviation(P, corner_plant(P, 0b0101))  # J+, K-, R_a+, M_C-
+    assert [d["J"], d["K"], d["R_a"], d["M_C"]] == pytest.approx([1.15, 0.88, 1.35, 0.75])
+    t = draw_plant(P, 3)
+    assert d != plant_deviation(P, t)
+    assert plant_deviation(P, t)["theta_LH_deg"] == pytest.approx(
+        t.params.spring.theta_LH_deg - P.spring.theta_LH_deg
+    )
+    assert plant_deviation(P, t)["load_Nm"] == t.m_L_Nm
 
 
 def test_deviation_thirds_name_the_parameter_the_misses_follow() -> None:
@@ -212,11 +301,13 @@ def test_deviation_thirds_name_the_parameter_the_misses_follow() -> None:
 
 
 def test_corner_plants_are_the_16_corners_of_the_motor_box() -> None:
-    corners = [corner_plant(P, i) for i in range(N_CORNERS)]
+    corners = [corner_plant(P, i).params for i in range(N_CORNERS)]
     signs = {tuple(np.sign(np.round(_motor_factors(q) - 1.0, 9))) for q in corners}
     assert len(signs) == 16 and all(0.0 not in s for s in signs)  # every corner, once
+    lo, hi = np.array([0.9, 0.88, 0.85, 0.75]), np.array([1.15, 1.05, 1.35, 1.2])
     for i, q in enumerate(corners):
-        assert np.allclose(np.abs(_motor_factors(q) - 1.0), REL_MOTOR), i
+        f = _motor_factors(q)
+        assert np.all(np.isclose(f, lo) | np.isclose(f, hi)), i
         assert min(q.spring.above_preload_Nm, q.spring.below_preload_Nm) > q.friction.M_C_Nm
         label = describe_corner(i)
         assert label.count("+") == bin(i).count("1") and len(label.split()) == 4
