@@ -17,6 +17,7 @@ spring splits of correction (b) (``PWAModel._spring_splits``).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,8 +126,20 @@ def _le(row: Row, value: float) -> Row:
 
 
 def zoh(A_c: Array, b_c: Array, f_c: Array, T: float) -> Affine:
-    """Exact ZOH of dx/dt = A_c x + b_c u + f_c over T (augmented matrix exponential)."""
-    n = A_c.shape[0]
+    """Exact ZOH of dx/dt = A_c x + b_c u + f_c over T (augmented matrix exponential). The
+    model's cells share few distinct CT modes and sub-intervals, so the exponentials are kept
+    (the same inputs give the same bytes)."""
+    A_c, b_c, f_c = (np.ascontiguousarray(a, dtype=np.float64) for a in (A_c, b_c, f_c))
+    key = (A_c.shape[0], A_c.tobytes(), b_c.tobytes(), f_c.tobytes(), float(T))
+    m = _zoh_cached(key)
+    return Affine(m.A.copy(), m.B.copy(), m.f.copy())
+
+
+@functools.lru_cache(maxsize=4096)
+def _zoh_cached(key: tuple[int, bytes, bytes, bytes, float]) -> Affine:
+    n, a, b, f, T = key
+    A_c = np.frombuffer(a).reshape(n, n)
+    b_c, f_c = np.frombuffer(b), np.frombuffer(f)
     M = np.zeros((n + 2, n + 2))
     M[:n, :n], M[:n, n], M[:n, n + 1] = A_c, b_c, f_c
     E = expm(M * T)
