@@ -2,7 +2,7 @@
 
 Each ``etc_*.c`` is compiled as the firmware build compiles it (``CROSS_FLAGS``, -Os or -O2) and
 ``arm-none-eabi-size`` gives flash (.text + .rodata + .data: size's "text" already holds .rodata)
-and RAM (.data + .bss) of the objects. The linked PIL image (firmware-in-the-loop issue) adds
+and RAM (.data + .bss) of the objects. The linked PIL image adds
 the startup code, the C library and the stack.
 """
 

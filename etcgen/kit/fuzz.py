@@ -1,4 +1,4 @@
-"""libFuzzer campaigns over the emitted C (issue 8, item 3): ``etcgen fuzz``.
+"""libFuzzer campaigns over the emitted C: ``etcgen fuzz``.
 
 Two harnesses (``templates/kit/fuzz_law.c.j2``, ``fuzz_step.c.j2``) are rendered next to, not
 into, an emitted source directory and built with clang 14 and

@@ -1,4 +1,4 @@
-"""MISRA C:2012 report of the emitted C and the hand-written firmware (issue 8, item 4):
+"""MISRA C:2012 report of the emitted C and the hand-written firmware:
 ``etcgen misra``.
 
 cppcheck (Debian, 2.10) with its ``misra`` addon checks the emitted sources (the files of

@@ -1,6 +1,6 @@
 """Back-to-back test vectors of an emitted controller, computed by the Python reference.
 
-Two kinds (issue 8, item 1):
+Two kinds:
 
 * **etc_law vectors**: the state categories of :mod:`etcgen.law.vectors` (region
   Chebyshev centres, points just inside / outside facets, hit-and-run states of every region,
@@ -53,7 +53,7 @@ LAW_DU_TOL = 1e-6
 LAW_LEVEL_DIFF_SHARE = 0.005
 #: etc_step tolerances against the Python step outside event windows (as tests/control), the
 #: speed's also relative: while measurements are gated out the filter predicts open loop and
-#: float32 rounding accumulates with |omega| (4e-4 relative measured on a stuck reading)
+#: float32 rounding accumulates with |omega|, hence the relative term
 STEP_TOL = {"theta_deg": 1e-3, "omega_rad_s": 1e-2, "omega_rel": 1e-3, "u_volt": 1e-3}
 STEP_SETTLE = 10  # samples after an event (different region/status/sigma dynamics) not compared
 STEP_MAX_EVENT_SHARE = 0.02

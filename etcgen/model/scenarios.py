@@ -4,7 +4,7 @@ A scenario is a list of segments; each segment holds a reference (``("hold", r, 
 ramps it linearly (``("ramp", r_end, slope_deg_s)``). The plate starts at rest at the first
 reference, held for ``LEAD_S`` before the first change. Copy one to define your own.
 
-``BEYOND_PAPER`` holds references the paper and the issues do not name (large steps, stop to
+``BEYOND_PAPER`` holds references the paper does not name (large steps, stop to
 stop, sub-quantum steps through limp-home): ``etcgen sil --scenario beyond`` and
 ``benchmarks/bench_beyond.py`` run them; no test asserts the paper's figures on them.
 """

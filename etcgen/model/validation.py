@@ -1,4 +1,4 @@
-"""DT PWA model against the CT plant on seeded open-loop input classes (foundation issue).
+"""DT PWA model against the CT plant on seeded open-loop input classes.
 
 Each class generates trajectories of the CT plant (with armature dynamics, exact switching) from a
 defined start and a voltage sequence; the DT model is then started from the CT state at every sample
@@ -203,7 +203,7 @@ class ClassErrors:
 
     @property
     def passed(self) -> bool:
-        """The foundation issue's bounds: one-step <= 0.35 deg, six-step <= 0.3 deg + 15 %."""
+        """The DT model's acceptance bounds: one-step <= 0.35 deg, six-step <= 0.3 deg + 15 %."""
         return self.one_step_max_deg <= ONE_STEP_BOUND_DEG and self.six_step_worst_excess_deg <= 0
 
 

@@ -443,7 +443,7 @@ def _interior(H: Polytope, x: Array, depth: float) -> bool:
 
 
 def verify(art: ControllerArtifact, quick: bool = False) -> dict[str, Any]:
-    """All checks; ``quick`` uses smaller samples (CI), the default the issue's sizes."""
+    """All checks; ``quick`` uses smaller samples (CI), the default the full sizes."""
     v = Verifier(art)
     out: dict[str, Any] = {
         "invariance": v.invariance(2000 if quick else 10000),

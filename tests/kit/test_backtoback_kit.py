@@ -1,4 +1,4 @@
-"""The verification kit of `etcgen emit --tests` (issue 8, items 1, 2, 5): the pure-C runner
+"""The verification kit of `etcgen emit --tests`: the pure-C runner
 passes on the host, under CTest and under QEMU, and fails on a corrupted table; the coverage
 report names a reason for every uncovered spot; the emitted directory is deterministic."""
 

@@ -1,4 +1,4 @@
-"""libFuzzer harnesses of the emitted C (issue 8, item 3) on the SMALL artifact's sources: the CI
+"""libFuzzer harnesses of the emitted C on the SMALL artifact's sources: the CI
 smoke campaign (30 s law + 30 s step) and harnesses that bite on deliberately broken code."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ if not fuzz.fuzzer_available():
         pytest.fail("clang-14 with libFuzzer (libclang-rt-14-dev) missing in CI", pytrace=False)
     pytest.skip("clang-14 or libFuzzer (libclang-rt-14-dev) not installed", allow_module_level=True)
 
-SMOKE_S = 30.0  # per target: the issue's 60 s of CI in all
+SMOKE_S = 30.0  # per target: a minute of CI for both
 
 
 @pytest.fixture(scope="module")

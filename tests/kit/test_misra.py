@@ -1,4 +1,4 @@
-"""MISRA C:2012 report (issue 8, item 4) on the SMALL artifact's sources and firmware/: every
+"""MISRA C:2012 report on the SMALL artifact's sources and firmware/: every
 finding documented, none of a required rule undocumented in generated code, every finding
 listed, an undocumented one fails, and the table view of big files finds what the full
 analysis finds."""

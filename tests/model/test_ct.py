@@ -1,4 +1,4 @@
-"""CT throttle model and plant simulator against analytic values (foundation issue)."""
+"""CT throttle model and plant simulator against analytic values."""
 
 from __future__ import annotations
 
