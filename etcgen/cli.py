@@ -15,6 +15,7 @@ from typing import Any
 
 from etcgen import __version__
 from etcgen.config import ConfigError, ThrottleParams, load_params
+from etcgen.identify.cli import add_parser as identify_parser
 from etcgen.paths import firmware_dir
 from etcgen.synthesis.artifact import ArtifactError
 from etcgen.synthesis.controller import DEFAULT_CACHE
@@ -100,8 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--scenario",
         default="all",
-        help="scenario name (etcgen.model.scenarios), all (the paper's) or beyond (references no "
-        "issue names)",
+        help="scenario name (etcgen.model.scenarios), all (the paper's) or beyond (references "
+        "the paper does not name)",
     )
     b.add_argument("--controller", choices=("optimal", "pid", "both"), default="both")
     b.add_argument("--artifact", metavar="FILE", default=None, help="artifact (default: synth)")
@@ -177,11 +178,12 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--robust", type=int, default=3, metavar="N", help="plant draws (0: none)")
     _synthesis_options(rp)
     rp.set_defaults(func=cmd_report)
+    identify_parser(sub)
     return ap
 
 
 def _kit_parsers(sub: Any) -> None:
-    """etcgen fuzz and etcgen misra (the verification kit, issue 8)."""
+    """etcgen fuzz and etcgen misra (the verification kit)."""
     z = sub.add_parser("fuzz", help="libFuzzer campaign over etc_law / etc_step of emitted sources")
     _common(z)
     z.add_argument("--sources", metavar="DIR", default="build/etc_sources", help="emitted dir")
