@@ -1,7 +1,7 @@
 """Worst-case time of etc_step on the Cortex-M4F under QEMU (firmware-in-the-loop must-shows).
 
 Run:  python benchmarks/bench_pil.py [--sources DIR] [--scenario NAME|all] [--out FILE]
-                                     [--other N] [--steps N] [--refine-nodes N]
+                                     [--other N] [--steps N] [--deep-leaves N]
 
 On the DEFAULT controller (its emitted sources, or --sources DIR emitted for the default
 parameters): the PIL firmware (QEMU mps2-an386, -icount shift=0: SysTick counts one tick per 40
@@ -43,12 +43,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("build/pil/worst_case.json"))
     ap.add_argument("--other", type=int, default=AdversarialSizes.other)
     ap.add_argument("--steps", type=int, default=AdversarialSizes.steps)
-    ap.add_argument("--refine-nodes", type=int, default=AdversarialSizes.refine_nodes)
+    ap.add_argument("--deep-leaves", type=int, default=AdversarialSizes.deep_leaves)
     args = ap.parse_args()
     p = load_params()
     art, _, _ = cached_synthesis(p)
     src = args.sources or sources_for(art, p)
-    sizes = AdversarialSizes(other=args.other, steps=args.steps, refine_nodes=args.refine_nodes)
+    sizes = AdversarialSizes(other=args.other, steps=args.steps, deep_leaves=args.deep_leaves)
     t0 = time.perf_counter()
     rep = worst_case_report(p, art, src, Path("build/bench_pil"), select(args.scenario), sizes)
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -69,8 +69,8 @@ def summary(rep: dict) -> str:  # type: ignore[type-arg]
     for kind, f in adv["etc_law"]["per_kind"].items():
         lines.append(f"  {kind:<14} etc_law median {f['median']:.0f}, worst {f['worst']}")
     lines += [
-        f"static bound etc_law: box depth {sb['box_depth']['instructions']}, refined "
-        f"{sb['refined']['instructions']}; etc_step {sb['etc_step']}",
+        f"static bound etc_law (complete search) {sb['complete_search']['instructions']}, "
+        f"with the work budget {sb['etc_law']}; etc_step {sb['etc_step']}",
         f"costs per operation: {rep['costs']}",
         f"cross-check (trace vs SysTick): {rep['cross_check']['exact']} vs "
         f"{rep['cross_check']['systick']}",

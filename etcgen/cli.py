@@ -161,11 +161,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="adversarial states per kind through etc_law and etc_step (optimal)",
     )
     f.add_argument(
-        "--refine-nodes",
+        "--deep-leaves",
         type=int,
-        default=60,
+        default=200,
         metavar="N",
-        help="sub-cells per index leaf of the refined static bound",
+        help="the index's N worst leaves: their cell centres are adversarial states",
     )
     _synthesis_options(f)
     f.set_defaults(func=cmd_pil)
@@ -482,13 +482,13 @@ def cmd_pil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
         scenarios = select(args.scenario)
     except KeyError as exc:
         raise ConfigError(f"--scenario: {exc.args[0]}") from exc
-    if args.adversarial < 1 or args.refine_nodes < 0:
-        raise ConfigError("--adversarial must be >= 1 and --refine-nodes >= 0")
+    if args.adversarial < 1 or args.deep_leaves < 0:
+        raise ConfigError("--adversarial must be >= 1 and --deep-leaves >= 0")
     names = ["optimal", "pid"] if args.controller == "both" else [args.controller]
     out: dict[str, Any] = {"runs": []}
     if "optimal" in names:
         art = _artifact(args, p)
-        sizes = AdversarialSizes(other=args.adversarial, refine_nodes=args.refine_nodes)
+        sizes = AdversarialSizes(other=args.adversarial, deep_leaves=args.deep_leaves)
         out = worst_case_report(p, art, sources_for(art, p), Path(args.out), scenarios, sizes)
         out["runs"] = out["scenarios"]["runs"]
     if "pid" in names:
@@ -546,7 +546,15 @@ def cmd_check(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
         fp = cortex_m4_footprint(Path(args.sources), args.opt)
     except (McuError, CrossToolsMissingError, FileNotFoundError) as exc:
         raise ConfigError(str(exc)) from exc
-    res = check(prof, fp.flash_bytes, fp.ram_bytes, _instructions(args.instructions))
+    law = sum(f for k, (f, _) in fp.per_file.items() if k.startswith("etc_law"))
+    parts = {"law (tables and search)": law, "rest of the controller": fp.flash_bytes - law}
+    res = check(prof, fp.flash_bytes, fp.ram_bytes, _instructions(args.instructions), parts)
+    man = Path(args.sources) / "manifest.json"
+    if man.exists():  # the complete law search's bound, from the index (etcgen emit)
+        sb = json.loads(man.read_text()).get("index", {}).get("static_bound", {})
+        if "instructions" in sb:
+            res["static_bounds"] = {"etc_law (complete search)": int(sb["instructions"])}
+            res["ms"] = {k: 1e3 * prof.seconds(v) for k, v in res["static_bounds"].items()}
     res["per_file"] = {k: {"flash": f, "ram": r} for k, (f, r) in fp.per_file.items()}
     res["opt"] = fp.opt
     worst_of = _worst_of(args.instructions)

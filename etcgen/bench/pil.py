@@ -524,7 +524,7 @@ class AdversarialSizes:
     per_region: int = 2  # hit-and-run samples per region of level N
     other: int = 400  # near facets (in and out), outside, bad inputs
     steps: int = 600  # of the good states, also through etc_step
-    refine_nodes: int = 60  # sub-cells per leaf of the refined static bound
+    deep_leaves: int = 200  # the index's worst leaves whose cell centres are pushed through
 
 
 def adversarial_states(
@@ -655,9 +655,9 @@ def worst_case_report(
 ) -> dict[str, Any]:
     """Everything `etcgen check --instructions FILE` and the budget test need: scenario and
     adversarial instructions of etc_law and etc_step, per-operation costs measured on them,
-    the static bound of etc_law (box depth, and with early exits certified over sub-cells), an
+    the static bound of a complete etc_law search (the index's, at the fitted costs), an
     exact trace cross-check, image size and stack depth, the time at every MCU profile."""
-    from etcgen.law.cost import count_ops, fit_costs, refined_bound, static_bound
+    from etcgen.law.cost import count_ops, fit_costs, static_bound
     from etcgen.law.model import c_budget
     from etcgen.law.tables import build_tables
 
@@ -669,7 +669,7 @@ def worst_case_report(
     X = np.vstack(list(states.values()))
     with PilSession(elf) as session:
         costs = fit_costs(count_ops(t, X, budget), _law_calls(session, X)[0])
-        first = refined_bound(t, costs, n.refine_nodes)
+        first = static_bound(t, costs, deep=n.deep_leaves)
         deep = np.array(first["deep_states"], dtype=float).reshape(-1, 5)
         states["deepest"] = np.clip(
             deep, *[np.asarray(art.meta["input_box_si"][k]) for k in ("lo", "hi")]
@@ -679,9 +679,7 @@ def worst_case_report(
     X = np.vstack(list(states.values()))
     counts = count_ops(t, X, budget)
     costs = fit_costs(counts, m.law)
-    refined = refined_bound(t, costs, n.refine_nodes)
-    refined.pop("deep_states")
-    box = static_bound(t.index, t.quant.qmax, costs)
+    box = static_bound(t, costs)
     top = np.argsort(-m.law, kind="stable")[:4]
     return _assemble(
         elf,
@@ -690,7 +688,6 @@ def worst_case_report(
         m,
         costs,
         box,
-        refined,
         budget_bound(t, admissible_costs(costs, counts, m.law), budget, m.law_calls),
         _cross_check(elf, X[top], m.law[top]),
     )
@@ -747,7 +744,6 @@ def _assemble(
     m: _Measured,
     costs: Any,
     box: dict[str, Any],
-    refined: dict[str, Any],
     budgeted: dict[str, Any],
     cross: dict[str, Any],
 ) -> dict[str, Any]:
@@ -760,7 +756,7 @@ def _assemble(
     # etc_step beyond its etc_law, on steps that call the law once
     once = ~m.governable if (~m.governable).any() else np.ones_like(m.governable)
     step_rest = int(np.max((m.steps - m.step_law)[once], initial=0))
-    law_bound = min(int(box["instructions"]), int(refined["instructions"]))
+    law_bound = int(box["instructions"])
     step_law = min(m.law_calls * law_bound, int(budgeted["instructions"]))
     adv_step = int(max(m.steps.max(initial=0), m.bad_steps.max(initial=0)))
     figures = {
@@ -786,12 +782,11 @@ def _assemble(
             "etc_law": min(law_bound, int(budgeted["etc_law"])),
             "etc_step": step_law + step_rest,
             "law_calls_per_step": m.law_calls,
-            "box_depth": box,
-            "refined": refined,
+            "complete_search": box,
             "work_budget": budgeted,
-            "note": "etc_step = the smaller of the index bound x the law calls a step makes at "
-            "most (2 with the reference governor) and the work budget's bound, + the most "
-            "etc_step measured beyond its etc_law",
+            "note": "etc_step = the smaller of the complete search's bound x the law calls a "
+            "step makes at most (2 with the reference governor) and the work budget's bound, + "
+            "the most etc_step measured beyond its etc_law",
         },
         "costs": costs.as_dict(),
         "cross_check": cross,

@@ -164,34 +164,25 @@ def polytope_tables(t: LawTables) -> list[CTable]:
 
 
 def index_tables(t: LawTables) -> list[CTable]:
-    """The per-set trees, concatenated (node and leaf numbers global)."""
-    roots: list[int] = []
-    axis: list[int] = []
-    thr: list[int] = []
-    child: list[int] = []
+    """The shared tree and, per leaf and set (leaf-major), the start of its list."""
+    sets = t.index.sets
+    g0 = sets[0]
+    if any(g.root != g0.root or not np.array_equal(g.child, g0.child) for g in sets[1:]):
+        raise ValueError("the law's sets must share one tree (etcgen.law.index.shared_tree)")
     starts: list[int] = []
     items: list[int] = []
-    for g in t.index.sets:
-        n0, l0 = len(axis), len(starts)
-
-        def glob(c: int, n0: int = n0, l0: int = l0) -> int:
-            return c + n0 if c >= 0 else c - l0
-
-        roots.append(glob(g.root))
-        axis.extend(g.axis.tolist())
-        thr.extend(g.thr.tolist())
-        child.extend(glob(int(c)) for c in g.child.ravel())
-        starts.extend((g.leaf_start[:-1] + len(items)).tolist())
-        items.extend(g.leaf_items.tolist())
+    for leaf in range(g0.n_leaves):
+        for g in sets:
+            starts.append(len(items))
+            items.extend(g.leaf_items[g.leaf_start[leaf] : g.leaf_start[leaf + 1]].tolist())
     starts.append(len(items))
-    big = max([len(axis), len(starts), 1])
+    big = max([g0.axis.size, g0.n_leaves, 1])
     cbits = 16 if big < 2**15 else 32
     return [
-        _signed("etc_set_root", roots, cbits, "root of each set's tree (< 0: leaf -(l + 1))"),
-        _unsigned("etc_node_axis", axis, "p coordinate of each node", ctype="uint8_t"),
-        _signed("etc_node_thr", thr, 32, "p[axis] < thr: left child"),
-        _signed("etc_node_child", child, cbits, "left, right (< 0: leaf -(l + 1))", 2),
-        _unsigned("etc_leaf_start", starts, "first list entry of each leaf"),
+        _unsigned("etc_node_axis", g0.axis, "p coordinate of each node", ctype="uint8_t"),
+        _signed("etc_node_thr", g0.thr, 32, "p[axis] < thr: left child"),
+        _signed("etc_node_child", g0.child.ravel(), cbits, "left, right (< 0: leaf -(l + 1))", 2),
+        _unsigned("etc_leaf_start", starts, "first list entry of leaf l, set s: [l * sets + s]"),
         _unsigned("etc_leaf_item", items, "candidates (search order)"),
         _unsigned("etc_box_perm", t.index.box_perm, "box coordinates, most selective first"),
     ]
@@ -236,6 +227,7 @@ def _context(
         "regions": t.regions,
         "hyperplanes": int(t.store.rows.shape[0]),
         "n_sets": len(t.index.sets),
+        "root": int(t.index.sets[0].root),
         "n_p": NP,
         "outside": OUTSIDE,
         "bad_input": BAD_INPUT,

@@ -33,6 +33,13 @@ class McuProfile:
     sram_bytes: int
     cpi: float
     cpi_note: str
+    reserve_bytes: int = 0  # flash kept for the application
+    default: bool = False
+
+    @property
+    def controller_flash_bytes(self) -> int:
+        """Flash the controller (law and the rest) may take: the part's less the reserve."""
+        return self.flash_bytes - self.reserve_bytes
 
     def seconds(self, instructions: int) -> float:
         """Time of ``instructions`` at the assumed CPI."""
@@ -50,6 +57,12 @@ def _profile(name: str, d: dict[str, Any]) -> McuProfile:
         raise McuError(f"MCU profile [{name}] lacks {', '.join(missing)}")
     if not (d["clock_hz"] > 0 and d["cpi"] > 0 and d["flash_kib"] > 0 and d["sram_kib"] > 0):
         raise McuError(f"MCU profile [{name}]: clock_hz, cpi, flash_kib, sram_kib must be > 0")
+    reserve = d.get("reserve_kib", 0)
+    if not 0 <= reserve < d["flash_kib"]:
+        raise McuError(
+            f"MCU profile [{name}]: reserve_kib = {reserve} must lie in [0, flash_kib = "
+            f"{d['flash_kib']})"
+        )
     return McuProfile(
         name=name,
         part=str(d["part"]),
@@ -59,6 +72,8 @@ def _profile(name: str, d: dict[str, Any]) -> McuProfile:
         sram_bytes=int(d["sram_kib"]) * 1024,
         cpi=float(d["cpi"]),
         cpi_note=str(d["cpi_note"]),
+        reserve_bytes=int(reserve) * 1024,
+        default=bool(d.get("default", False)),
     )
 
 
@@ -75,6 +90,15 @@ def load_profiles(path: str | Path | None = None) -> dict[str, McuProfile]:
     return {name: _profile(name, d) for name, d in sorted(data.items())}
 
 
+def default_profile(profiles: dict[str, McuProfile] | None = None) -> McuProfile:
+    """The reference part (``default = true``, exactly one profile)."""
+    ps = load_profiles() if profiles is None else profiles
+    marked = [p for p in ps.values() if p.default]
+    if len(marked) != 1:
+        raise McuError(f"MCU profiles: {len(marked)} marked default = true; exactly one must be")
+    return marked[0]
+
+
 def profile(name: str, profiles: dict[str, McuProfile] | None = None) -> McuProfile:
     ps = load_profiles() if profiles is None else profiles
     if name not in ps:
@@ -83,10 +107,15 @@ def profile(name: str, profiles: dict[str, McuProfile] | None = None) -> McuProf
 
 
 def check(
-    mcu: str | McuProfile, flash_bytes: int, ram_bytes: int, worst_instructions: int | None
+    mcu: str | McuProfile,
+    flash_bytes: int,
+    ram_bytes: int,
+    worst_instructions: int | None,
+    parts: dict[str, int] | None = None,
 ) -> dict[str, Any]:
-    """Flash, RAM and time of the controller against the part; ``passed`` is None while the
-    time is not measured and every measured figure fits."""
+    """Flash, RAM and time of the controller against the part (its flash less the application
+    reserve); ``parts``: flash bytes by part of the controller (law, rest), reported beside.
+    ``passed`` is None while the time is not measured and every measured figure fits."""
     p = profile(mcu) if isinstance(mcu, str) else mcu
     if flash_bytes < 0 or ram_bytes < 0:
         raise McuError("flash_bytes and ram_bytes must be >= 0")
@@ -99,8 +128,11 @@ def check(
         "cpi_note": p.cpi_note,
         "flash": {
             "bytes": flash_bytes,
-            "limit": p.flash_bytes,
-            "fits": flash_bytes <= p.flash_bytes,
+            "limit": p.controller_flash_bytes,
+            "part_bytes": p.flash_bytes,
+            "reserve_bytes": p.reserve_bytes,
+            "fits": flash_bytes <= p.controller_flash_bytes,
+            "parts": dict(parts or {}),
         },
         "ram": {"bytes": ram_bytes, "limit": p.sram_bytes, "fits": ram_bytes <= p.sram_bytes},
         "budget": "worst instructions x cpi / clock <= 0.4 ms",
@@ -133,7 +165,14 @@ def check_text(result: dict[str, Any]) -> str:
     for k in ("flash", "ram"):
         v = r[k]
         ok = "ok" if v["fits"] else "DOES NOT FIT"
-        lines.append(f"  {k}: {v['bytes']} of {v['limit']} bytes ({ok})")
+        extra = ""
+        if k == "flash" and v.get("reserve_bytes"):
+            extra = f" (the part's {v['part_bytes']} less the application's {v['reserve_bytes']})"
+        lines.append(f"  {k}: {v['bytes']} of {v['limit']} bytes{extra} ({ok})")
+        for name, b in (v.get("parts") or {}).items():
+            lines.append(f"    {name}: {b} bytes")
+    for name, b in (r.get("static_bounds") or {}).items():
+        lines.append(f"  static worst case {name}: {b} instructions = {r['ms'][name]:.3f} ms")
     t = r["time"]
     if t["status"] == "not measured":
         lines.append("  time: not measured (worst instruction count of etc_step)")

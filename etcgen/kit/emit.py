@@ -184,11 +184,11 @@ def footprint_text(manifest: dict[str, Any]) -> str:
         f"(target margin {tt['target_margin']:.3g}, strictness {tt['strict_delta']:.0e})"
     )
     lines.append(
-        f"index: k-d trees of {ix['nodes']} nodes, {ix['leaves']} leaves, {ix['entries']} "
-        f"entries; box test order {'/'.join(ix['box_order'])}; largest candidate list "
-        f"{ix['largest_candidate_list']}, static worst case {ix['worst_case_candidates']} "
-        f"candidates / {ix['worst_case_rows']} rows per call "
-        f"(~{ix['static_bound']['instructions']} Cortex-M4 instructions)"
+        f"index: one tree of {ix['nodes']} nodes, {ix['leaves']} leaves (depth "
+        f"{ix['max_depth']}), {ix['entries']} entries; box test order "
+        f"{'/'.join(ix['box_order'])}; largest list {ix['largest_candidate_list']}; static "
+        f"worst case of a complete search {ix['static_bound']['instructions']} Cortex-M4 "
+        f"instructions (lists of its leaf {ix['static_bound']['worst_leaf_candidates']})"
     )
     lines.append(f"sources: {len(m['files'])} files, {m['source_bytes']} bytes")
     if "tests" in m:

@@ -32,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import heapq
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,11 +40,14 @@ from numpy.typing import NDArray
 from etcgen.geometry import LPStatus, Polytope, ReusableLP
 from etcgen.synthesis.augmented import I_R, I_TH, NXB
 
-if TYPE_CHECKING:
-    from etcgen.law.tables import Quantizer
+#: The quantiser of ``law_tables`` (scale, exp, zero, qmax per input; typed loosely so that the
+#: index imports nothing above it).
+Quantizer = Any
 
 IntArray = NDArray[np.int64]
 
+#: Row kinds: a state row (V >= 0), an upper and a lower bound on du.
+KIND_STATE, KIND_UPPER, KIND_LOWER = 0, 1, -1
 #: Derived coordinates: the 5 quantised inputs and r - theta.
 NP = NXB + 1
 P_NAMES = ("omega", "theta", "m_f", "u_prev", "r", "r-theta")
@@ -83,7 +86,7 @@ class TreeSet:
     def leaf_of(self, P: IntArray) -> IntArray:
         """Leaf of derived coordinates P (states, 6), as the C code descends."""
         node = np.full(P.shape[0], self.root, dtype=np.int64)
-        for _ in range(MAX_DEPTH + 1):
+        while True:
             inner = node >= 0
             if not inner.any():
                 break
@@ -130,28 +133,23 @@ class LawIndex:
     region_box: NDArray[np.uint16]  # (R, NP, 2): lo, hi of (p + BOX_OFFSET) >> BOX_SHIFT
     xi_box: NDArray[np.uint16]  # (P, NP, 2), both in box_perm order
     qmax: IntArray  # |q_j| <= qmax_j for every good input
+    ranges: IntArray | None = None  # (R + P, NP, 2) p ranges, regions then X^I pieces
+    leaf_bound: IntArray | None = None  # per leaf of the shared tree: its lists' work at most
 
     def stats(self) -> dict[str, Any]:
-        """Tree figures and the static worst case of one call (``law_cost.static_bound``):
-        every listed box of the visited leaves tested, the rows of the boxes that share the
-        heaviest point of the leaf's cell evaluated in full; instructions at the measured
-        ``law_cost.DEFAULT_COSTS``. ``crude_rows``: all rows of all listed candidates."""
-        from etcgen.law.cost import DEFAULT_COSTS, static_bound
-
+        """Tree figures and the static worst case of one complete search (``shared_bound``):
+        instructions at ``DEFAULT_COSTS``."""
         per = [g.stats() for g in self.sets]
-        bound = static_bound(self, self.qmax, DEFAULT_COSTS)
-        for s, b in zip(per, bound["per_set"], strict=True):
-            s["heaviest_point_rows"] = b["max_counts"]["rows"]
+        g = self.sets[0]
+        bound = shared_bound(self)
         return {
             "per_set": per,
             "box_order": [P_NAMES[a] for a in self.box_perm],
             "largest_candidate_list": max(s["max_candidates"] for s in per),
-            "worst_case_candidates": bound["counts"]["candidates"],
-            "worst_case_rows": bound["counts"]["rows"],
-            "crude_rows": int(sum(s["max_rows"] for s in per)),
-            "static_bound": {k: bound[k] for k in ("instructions", "counts", "costs")},
-            "nodes": int(sum(s["nodes"] for s in per)),
-            "leaves": int(sum(s["leaves"] for s in per)),
+            "static_bound": bound,
+            "nodes": int(g.axis.size),
+            "leaves": g.n_leaves,
+            "max_depth": bound["max_depth"],
             "entries": int(sum(s["entries"] for s in per)),
         }
 
@@ -391,4 +389,429 @@ def build_index(
     if polys is not None:
         sets = [prune_leaves(g, polys[0 if i else 1], quant) for i, g in enumerate(sets)]
     perm = box_order(np.concatenate([Rr, Rx]))
-    return LawIndex(tuple(sets), perm, _box16(Rr, perm), _box16(Rx, perm), quant.qmax.copy())
+    return LawIndex(
+        tuple(sets),
+        perm,
+        _box16(Rr, perm),
+        _box16(Rx, perm),
+        quant.qmax.copy(),
+        np.concatenate([Rr, Rx]),
+    )
+
+
+def max_weight_point(lo: IntArray, hi: IntArray, w: NDArray[Any]) -> float:
+    """Largest total weight of boxes [lo, hi] (n, d, inclusive integer ranges) that share a
+    point: exact, by a sweep over the coordinates with branch and bound (the maximum is
+    attained at a corner made of lower ends)."""
+    best = [0.0]
+
+    def rec(idx: IntArray, dim: int) -> None:
+        if dim == lo.shape[1]:
+            best[0] = max(best[0], float(w[idx].sum()))
+            return
+        vals = np.unique(lo[idx, dim])
+        act = (lo[idx, dim][None, :] <= vals[:, None]) & (hi[idx, dim][None, :] >= vals[:, None])
+        tot = act @ w[idx]
+        for i in np.argsort(-tot, kind="stable"):
+            if tot[i] <= best[0]:
+                break
+            rec(idx[act[i]], dim + 1)
+
+    if lo.shape[0]:
+        rec(np.arange(lo.shape[0]), 0)
+    return best[0]
+
+
+# ---- the shared point-location tree ------------------------------------------------------------
+#
+# One tree for every set: a call descends it once, and each leaf holds one list per set (X^I
+# pieces, then the regions of level 0, 1, ..). A list holds the polytopes whose box meets the
+# leaf's cell, in search order; it ends the search where a polytope COVERS the cell (every state
+# of the cell passes its box and all its fixed-point rows, with a non-empty du interval, certified
+# by interval arithmetic over the cell's q box): the level holding it is the highest a state of the
+# cell can reach, so the lists of the later sets are empty, and an X^I piece that covers the cell
+# is its whole X^I list (membership is all that X^I search decides). The within-level rule (the
+# widest interval of the level) is untouched: a list keeps every polytope of its level that meets
+# the cell. The tree grows best-first on the worst leaf's bound (``leaf_bound``), so the static
+# worst case of a complete search is the largest leaf bound plus the descent.
+
+#: Growth stops when the worst leaf's bound (instructions, descent included) is at most this...
+LEAF_TARGET = 3000
+#: ... or the tree has this many leaves (flash: about 2 bytes per set and leaf, plus the lists).
+MAX_LEAVES = 12000
+#: Deepest leaf of the shared tree (the descent the C code reserves).
+SHARED_MAX_DEPTH = 24
+#: Splits in a row that do not lower a leaf's bound before the leaf is final.
+MAX_STALL = 16
+#: Lists longer than this price their heaviest point as the sum of the weights (the exact
+#: branch and bound is exponential in the overlap).
+EXACT_POINT_MAX = 48
+
+
+#: Operation counts of a search: sets searched, tree nodes, candidates listed, box coordinates
+#: compared, boxes passed, rows evaluated.
+OPS = ("sets", "nodes", "candidates", "coords", "box_pass", "rows")
+
+
+@dataclass(frozen=True)
+class LawCosts:
+    """Instructions per operation of the C law (Cortex-M4, the firmware's -Os build)."""
+
+    fixed: int  # entry, input checks, quantisation, return
+    sets: int  # per set searched (list bounds, loop exit)
+    nodes: int  # per tree node descended
+    candidates: int  # per list entry (load, box test call)
+    coords: int  # per box coordinate compared
+    box_pass: int  # per candidate whose box holds (interval call, score, best update)
+    rows: int  # per row evaluated (hyperplane lookup, V, kind, bound, exit tests)
+
+    def price(self, counts: dict[str, Any]) -> Any:
+        """Instructions of counts (scalars or arrays of ``OPS``)."""
+        total = self.fixed + 0 * np.asarray(counts["rows"])
+        for op in OPS:
+            total = total + getattr(self, op) * np.asarray(counts[op])
+        return total
+
+    def as_dict(self) -> dict[str, int]:
+        return dataclasses.asdict(self)
+
+
+#: Per-operation costs measured with ``benchmarks/bench_pil.py`` (``law_cost.fit_costs`` on the
+#: adversarial etc_law calls of the PIL firmware: Debian arm-none-eabi-gcc 12.2 -Os, QEMU 7.2
+#: mps2-an386 -icount shift=0); the tree is grown against them, they price the static bound of
+#: the manifest and are the work units of the budget (``firmware.law_work_budget``) that the
+#: emitted C counts. The fixed part (not a work unit) is raised above the fit so that the costs
+#: bound every measured call.
+DEFAULT_COSTS = LawCosts(
+    fixed=427, sets=0, nodes=20, candidates=32, coords=10, box_pass=61, rows=79
+)
+
+
+@dataclass(frozen=True)
+class PolyRows:
+    """Every polytope in the C numbering (regions, then X^I pieces): its p ranges (``R``), box
+    codes (box test order), the q box those codes admit, and its fixed-point rows in early-exit
+    order (V = W q + C 2^k; kind 0 state, 1 upper, -1 lower; shift sh)."""
+
+    R: IntArray  # (n, NP, 2) p ranges
+    box: IntArray  # (n, NP, 2) box codes, box_perm order
+    qbox: IntArray  # (n, NXB, 2)
+    seg: IntArray  # (n + 1,) rows of polytope k: seg[k] .. seg[k+1]-1
+    W: IntArray  # (rows, NXB)
+    C2k: IntArray
+    kind: IntArray
+    sh: IntArray
+    du_max_q: int
+    qmax: IntArray
+    perm: IntArray  # box_perm
+    certified: bool = True  # False: no rows to certify exits and covers (float tables)
+
+
+@dataclass(frozen=True)
+class CellWork:
+    """The listed polytopes of one set in one cell: the box meets the cell, box coordinates
+    tested, rows evaluated at most (the first exit certified over the cell), covers the cell."""
+
+    items: IntArray
+    meets: NDArray[np.bool_]
+    coords: IntArray
+    rows: IntArray
+    covers: NDArray[np.bool_]
+
+
+def cell_codes(cell: IntArray, qmax: IntArray, perm: IntArray) -> IntArray:
+    """(NP, 2) box-code range of the good inputs of a p cell, in box test order (r - theta
+    also limited by the cell's r and theta ranges)."""
+    q = np.stack([np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)], axis=1)
+    p5 = (
+        max(int(cell[NXB, 0]), int(q[I_R, 0] - q[I_TH, 1])),
+        min(int(cell[NXB, 1]), int(q[I_R, 1] - q[I_TH, 0])),
+    )
+    lo = np.append(q[:, 0], p5[0])
+    hi = np.append(q[:, 1], p5[1])
+    return np.stack([box_code(lo), box_code(hi)], axis=1)[perm]
+
+
+def _stacked(pr: PolyRows, items: IntArray) -> tuple[IntArray, IntArray, IntArray]:
+    """(stacked row index, owner position, start of each item's rows) of the items' rows."""
+    a, b = pr.seg[items], pr.seg[items + 1]
+    n = b - a
+    starts = np.r_[0, np.cumsum(n)[:-1]].astype(np.int64)
+    owner = np.repeat(np.arange(items.size), n)
+    idx = np.arange(int(n.sum()), dtype=np.int64) - starts[owner] + a[owner]
+    return idx, owner, starts
+
+
+def cell_work(pr: PolyRows, items: IntArray, cell: IntArray) -> CellWork:
+    """``CellWork`` of the polytopes ``items`` (C numbering) over the p cell ``cell``."""
+    codes = cell_codes(cell, pr.qmax, pr.perm)
+    b = pr.box[items]
+    miss = (b[:, :, 1] < codes[None, :, 0]) | (b[:, :, 0] > codes[None, :, 1])
+    meets: NDArray[np.bool_] = np.asarray(~miss.any(axis=1))
+    coords = np.where(meets, NP, np.argmax(miss, axis=1) + 1).astype(np.int64)
+    rows = np.zeros(items.size, dtype=np.int64)
+    covers = np.zeros(items.size, dtype=bool)
+    m = np.flatnonzero(meets)
+    if m.size and not pr.certified:
+        rows[m] = pr.seg[items[m] + 1] - pr.seg[items[m]]
+    elif m.size:
+        inside = ((b[m, :, 0] <= codes[None, :, 0]) & (b[m, :, 1] >= codes[None, :, 1])).all(1)
+        qmax = pr.qmax
+        cq = np.stack([np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)], 1)
+        idx, owner, starts = _stacked(pr, items[m])
+        qb = pr.qbox[items[m]]
+        lo = np.maximum(qb[:, :, 0], cq[None, :, 0])[owner]
+        hi = np.minimum(qb[:, :, 1], cq[None, :, 1])[owner]
+        W = pr.W[idx]
+        Wp, Wn = np.maximum(W, 0), np.minimum(W, 0)
+        vmax = pr.C2k[idx] + (Wp * hi + Wn * lo).sum(axis=1)
+        vmin = pr.C2k[idx] + (Wp * lo + Wn * hi).sum(axis=1)
+        kind, sh = pr.kind[idx], pr.sh[idx]
+        top = np.int64(pr.du_max_q)
+        # running bounds the C code can reach at best (exit certified) and at worst (cover)
+        up_best = np.where(kind == KIND_UPPER, np.clip(vmax >> sh, -top - 1, top), top)
+        dn_best = np.where(kind == KIND_LOWER, np.clip(-((-vmin) >> sh), -top, top + 1), -top)
+        up_worst = np.where(kind == KIND_UPPER, np.clip(vmin >> sh, -top - 1, top), top)
+        dn_worst = np.where(kind == KIND_LOWER, np.clip(-((-vmax) >> sh), -top, top + 1), -top)
+        off = owner.astype(np.int64) << 34
+        U = np.minimum.accumulate(up_best - off) + off
+        L = np.maximum.accumulate(dn_best + off) - off
+        exit_ = ((kind == KIND_STATE) & (vmax < 0)) | (L > U)
+        n = np.diff(np.r_[starts, idx.size])
+        local = np.arange(idx.size) - starts[owner]
+        pos = np.where(exit_, local, np.int64(2**40))
+        first = np.minimum.reduceat(pos, starts) if idx.size else pos
+        rows[m] = np.where(first < n, first + 1, n)
+        bad = ((kind == KIND_STATE) & (vmin < 0)).astype(np.int64)
+        Uw = np.minimum.reduceat(up_worst, starts)
+        Lw = np.maximum.reduceat(dn_worst, starts)
+        covers[m] = inside & (np.add.reduceat(bad, starts) == 0) & (Lw <= Uw)
+    return CellWork(items, meets, coords, rows, covers)
+
+
+def set_work(pr: PolyRows, cw: CellWork, cell: IntArray, costs: LawCosts) -> int:
+    """Instructions one set's list can take in the cell at most: every entry's box test (to
+    its first coordinate outside the cell), and the boxes sharing the heaviest point of the
+    cell passed with their rows up to the certified exit."""
+    if cw.items.size == 0:
+        return 0
+    ins = costs.candidates * cw.items.size + costs.coords * int(cw.coords.sum())
+    m = cw.meets
+    if m.any():
+        w = (costs.box_pass + costs.rows * cw.rows[m]).astype(float)
+        if m.sum() > EXACT_POINT_MAX:
+            heavy = float(w.sum())
+        else:
+            codes = cell_codes(cell, pr.qmax, pr.perm)
+            b = pr.box[cw.items[m]]
+            blo = np.maximum(b[:, :, 0], codes[None, :, 0])
+            bhi = np.minimum(b[:, :, 1], codes[None, :, 1])
+            heavy = max_weight_point(blo, bhi, w)
+        ins += int(np.ceil(heavy))
+    return int(ins)
+
+
+@dataclass
+class _Leaf:
+    cell: IntArray
+    lists: list[IntArray]  # per set, C numbering, search order
+    bound: int
+    depth: int
+    stall: int
+    code: int
+
+
+def leaf_lists(
+    pr: PolyRows, lists: list[IntArray], cell: IntArray, costs: LawCosts
+) -> tuple[list[IntArray], int]:
+    """The lists of a cell (from its parent's lists) and their bound: entries whose box
+    meets the cell, ended where a polytope covers it (see above)."""
+    out: list[IntArray] = []
+    total, xi_covered, stop = 0, False, False
+    for s, items in enumerate(lists):
+        if stop or items.size == 0 or (s == 1 and out[0].size == 0):
+            out.append(items[:0])
+            continue
+        cw = cell_work(pr, items, cell)
+        keep = cw.meets
+        cw = CellWork(items[keep], keep[keep], cw.coords[keep], cw.rows[keep], cw.covers[keep])
+        if s == 0 and cw.covers.any():
+            j = int(np.argmax(cw.covers))
+            cw = CellWork(*(a[j : j + 1] for a in dataclasses.astuple(cw)))
+            xi_covered = True
+        elif s >= 1 and cw.covers.any() and (s >= 2 or xi_covered):
+            stop = True
+        out.append(cw.items)
+        total += set_work(pr, cw, cell, costs)
+    return out, total
+
+
+def _split_shared(pr: PolyRows, leaf: _Leaf) -> tuple[int, int] | None:
+    """(axis, threshold) for a leaf: the box edge inside the cell that best halves the rows of
+    its listed polytopes (the larger side's rows the smallest); where every box spans the cell,
+    the middle of the cell's widest coordinate (relative to the input box), so that the rows'
+    exits and the covers certified over the smaller cells decide. None: a single point."""
+    items = np.unique(np.concatenate(leaf.lists)) if leaf.lists else np.zeros(0, np.int64)
+    pmax = np.append(pr.qmax, pr.qmax[I_R] + pr.qmax[I_TH]).astype(np.int64)
+    clo = np.maximum(leaf.cell[:, 0], -pmax)
+    chi = np.minimum(leaf.cell[:, 1], pmax)
+    best: tuple[float, int, int] | None = None
+    if items.size:
+        w = (pr.seg[items + 1] - pr.seg[items]).astype(float)
+        tot = float(w.sum())
+        for a in range(NP):
+            lo, hi = pr.R[items, a, 0], pr.R[items, a, 1]
+            t = np.unique(np.concatenate([lo, hi + 1]))
+            t = t[(t > clo[a]) & (t <= chi[a])]
+            if t.size == 0:
+                continue
+            ol, oh = np.argsort(lo), np.argsort(hi)
+            cl = np.r_[0.0, np.cumsum(w[ol])]
+            ch = np.r_[0.0, np.cumsum(w[oh])]
+            wl = cl[np.searchsorted(lo[ol], t, side="left")]  # lo < t: on the left
+            wr = tot - ch[np.searchsorted(hi[oh], t, side="left")]  # hi >= t: on the right
+            cost = np.maximum(wl, wr) + 0.1 * (wl + wr)
+            i = int(np.argmin(cost))
+            if max(wl[i], wr[i]) < tot and (best is None or cost[i] < best[0]):
+                best = (float(cost[i]), a, int(t[i]))
+    if best is not None:
+        return best[1], best[2]
+    width = (chi - clo).astype(float) / np.maximum(2 * pmax, 1).astype(float)
+    a = int(np.argmax(width))
+    if chi[a] <= clo[a]:
+        return None
+    return a, int((clo[a] + chi[a] + 1) // 2)
+
+
+def shared_tree(
+    pr: PolyRows,
+    set_items: list[IntArray],
+    names: list[str],
+    costs: LawCosts,
+    xi_first: int,
+    target: int = LEAF_TARGET,
+    max_leaves: int = MAX_LEAVES,
+) -> tuple[tuple[TreeSet, ...], IntArray]:
+    """The sets' TreeSets over one shared tree (same nodes and leaves, a list per set and
+    leaf), grown best-first on the worst leaf's bound (``leaf_lists``) until it is at most
+    ``target``, the tree has ``max_leaves`` leaves, or ``MAX_STALL`` splits in a row have not
+    lowered the worst leaf (its bound is then the tree's). ``set_items`` in the
+    C numbering; the X^I set's items (set 0) are returned as piece numbers (less ``xi_first``).
+    Also every leaf's bound (instructions of its lists, without the descent)."""
+    pmax = np.append(pr.qmax, pr.qmax[I_R] + pr.qmax[I_TH]).astype(np.int64)
+    root_cell = np.stack([-pmax, pmax], axis=1)
+    lists, bound = leaf_lists(pr, set_items, root_cell, costs)
+    tree = _Tree([], [], [], {}, {})
+    leaves: dict[int, _Leaf] = {}
+    heap = [(-bound, 0)]  # by the bound with the descent
+    leaves[0] = _Leaf(root_cell, lists, bound, 0, 0, 0)
+    serial = 1
+    while heap and len(leaves) < max_leaves:
+        _, code = heapq.heappop(heap)
+        leaf = leaves[code]
+        if leaf.bound + costs.nodes * leaf.depth <= target:
+            break
+        cut = _split_shared(pr, leaf) if leaf.depth < SHARED_MAX_DEPTH else None
+        if cut is None or leaf.stall >= MAX_STALL:
+            break  # the worst leaf cannot be lowered: the bound is final
+
+        a, thr = cut
+        node = len(tree.axis)
+        tree.axis.append(a)
+        tree.thr.append(thr)
+        tree.child.append([0, 0])
+        tree.link(code, node)
+        del leaves[code]
+        for side in (0, 1):
+            cell = leaf.cell.copy()
+            if side == 0:
+                cell[a, 1] = thr - 1
+            else:
+                cell[a, 0] = thr
+            sub, b = leaf_lists(pr, leaf.lists, cell, costs)
+            stall = leaf.stall + 1 if b >= leaf.bound else 0
+            tree.parent[serial] = (node, side)
+            leaves[serial] = _Leaf(cell, sub, b, leaf.depth + 1, stall, serial)
+            heapq.heappush(heap, (-(b + costs.nodes * (leaf.depth + 1)), serial))
+            serial += 1
+    order = sorted(leaves)
+    for num, code in enumerate(order):
+        tree.link(code, -(num + 1))
+    axis = np.array(tree.axis, dtype=np.int64)
+    thrs = np.array(tree.thr, dtype=np.int64)
+    child = np.array(tree.child, dtype=np.int64).reshape(-1, 2)
+    out = []
+    for s, items in enumerate(set_items):
+        per = [leaves[c].lists[s] for c in order]
+        start = np.r_[0, np.cumsum([x.size for x in per])].astype(np.int64)
+        flat = np.concatenate(per).astype(np.int64) if per else np.zeros(0, np.int64)
+        shift = xi_first if s == 0 else 0
+        n_rows = _rows_of(pr, items)
+        g = TreeSet(
+            names[s], items - shift, n_rows, tree.root, axis, thrs, child, start, flat - shift
+        )
+        out.append(g)
+    return tuple(out), np.array([leaves[c].bound for c in order], dtype=np.int64)
+
+
+def pruned_shared(
+    index: LawIndex,
+    pr: PolyRows,
+    polys: tuple[list[Polytope], list[Polytope]],
+    quant: Quantizer,
+    costs: LawCosts = DEFAULT_COSTS,
+) -> LawIndex:
+    """The shared tree's lists without the polytopes that miss their leaf cell (one LP per
+    entry, ``prune_leaves``; ``polys``: the regions, the X^I pieces) and the leaf bounds
+    recomputed on them."""
+    sets = tuple(prune_leaves(g, polys[0 if s else 1], quant) for s, g in enumerate(index.sets))
+    g0 = sets[0]
+    cells = leaf_cells(g0)
+    R = index.region_box.shape[0]
+    bound = np.zeros(g0.n_leaves, dtype=np.int64)
+    for leaf in range(g0.n_leaves):
+        for s, g in enumerate(sets):
+            items = g.leaf_items[g.leaf_start[leaf] : g.leaf_start[leaf + 1]] + (R if s == 0 else 0)
+            if items.size:
+                cw = cell_work(pr, items, cells[leaf])
+                bound[leaf] += set_work(pr, cw, cells[leaf], costs)
+    return dataclasses.replace(index, sets=sets, leaf_bound=bound)
+
+
+def shared_bound(index: LawIndex, costs: LawCosts = DEFAULT_COSTS) -> dict[str, Any]:
+    """The static worst case of one complete search over the shared tree: the fixed part,
+    every set's cost, and the most of (descent + lists) over the leaves (``leaf_bound``, priced
+    at ``DEFAULT_COSTS`` when the tree was grown)."""
+    if index.leaf_bound is None:
+        raise ValueError("the index has no shared tree (etcgen.law.tables.point_location)")
+    g = index.sets[0]
+    depth = tree_depths(g)
+    per_leaf = index.leaf_bound + costs.nodes * depth
+    worst = int(np.argmax(per_leaf))
+    n_sets = len(index.sets)
+    listed = [int(x.leaf_start[worst + 1] - x.leaf_start[worst]) for x in index.sets]
+    return {
+        "instructions": int(costs.fixed + costs.sets * n_sets + per_leaf[worst]),
+        "worst_leaf": worst,
+        "worst_leaf_depth": int(depth[worst]),
+        "worst_leaf_candidates": listed,
+        "max_depth": int(depth.max(initial=0)),
+        "costs": costs.as_dict(),
+    }
+
+
+def tree_depths(g: TreeSet) -> IntArray:
+    """Nodes descended to reach every leaf."""
+    out = np.zeros(g.n_leaves, dtype=np.int64)
+    stack = [(int(g.root), 0)]
+    while stack:
+        node, d = stack.pop()
+        if node < 0:
+            out[-node - 1] = d
+            continue
+        stack += [(int(g.child[node, 0]), d + 1), (int(g.child[node, 1]), d + 1)]
+    return out
+
+
+def _rows_of(pr: PolyRows, items: IntArray) -> IntArray:
+    return (pr.seg[items + 1] - pr.seg[items]).astype(np.int64)

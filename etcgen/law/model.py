@@ -6,12 +6,13 @@ is the floor), the same integer interval, zero and width rules. Float32: the sam
 operations in the same order (numpy float32 arithmetic rounds every operation to float32, as the
 C code compiled with -ffp-contract=off and FLT_EVAL_METHOD 0 does).
 
-The search is modelled operation by operation (``LawModel.search``): per set the tree descent,
-per listed candidate the box test up to its first coordinate outside, then the rows up to the
-C code's early exit (a failed state row, an interval that became empty). These counts are the
-law's work, in instructions of the cost model ``law_cost.DEFAULT_COSTS``; with a work budget
+The search is modelled operation by operation (``LawModel.search``): the one descent of the
+shared tree (in the X^I search), per set its leaf's list, per listed candidate the box test up
+to its first coordinate outside, then the rows up to the C code's early exit (a failed state
+row, an interval that became empty). These counts are the law's work, in instructions of the
+cost model ``law_index.DEFAULT_COSTS``; with a work budget
 (``budget``, the C constant ETC_WORK_BUDGET) the search stops, exactly as the C code does, before
-the first set descent or candidate whose worst case would exceed it: the level being searched
+the descent, a set or a candidate whose worst case would exceed it: the level being searched
 keeps the best region found so far, none found is ETC_OUTSIDE, and ``truncated`` says so.
 
 ``LawModel(tables)(X_si)`` returns a :class:`etcgen.synthesis.law.LawResult` like the reference
@@ -23,27 +24,32 @@ for checking that the index does not change the law.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from etcgen.law.index import NP, TreeSet, box_code
-from etcgen.law.tables import (
+from etcgen.law.index import (
+    DEFAULT_COSTS,
     KIND_LOWER,
     KIND_STATE,
     KIND_UPPER,
-    LawTables,
+    NP,
+    OPS,
+    LawCosts,
+    TreeSet,
+    box_code,
+    tree_depths,
 )
+
+if TYPE_CHECKING:
+    from etcgen.law.tables import LawTables
 from etcgen.synthesis.augmented import I_R, I_TH
 from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, LawResult
 
 IntArray = NDArray[np.int64]
 #: States x stacked rows evaluated at once (memory ~ 8 bytes each).
 BLOCK = 2_000_000
-#: Operation counts of a search: sets searched, tree nodes, candidates listed, box coordinates
-#: compared, boxes passed, rows evaluated (``law_cost.OPS``).
-OPS = ("sets", "nodes", "candidates", "coords", "box_pass", "rows")
 #: No work budget (the C constant is then UINT32_MAX).
 UNLIMITED = 2**32 - 1
 
@@ -69,7 +75,7 @@ class WorkCosts:
 
     @property
     def need_set(self) -> int:
-        """A set's descent at most."""
+        """The first set's search with the tree's descent at most (the others reuse its leaf)."""
         return self.sets + self.nodes * self.max_depth
 
     @property
@@ -124,8 +130,6 @@ class LawModel:
     def __init__(
         self, tables: LawTables, full_scan: bool = False, budget: int | None = None
     ) -> None:
-        from etcgen.law.cost import work_costs
-
         self.t = tables
         self.full_scan = full_scan
         self.fixed = tables.fixed is not None
@@ -235,7 +239,9 @@ class LawModel:
             for sl in self._chunks(n, st.hp.size):
                 r, o, a, b = self._rows(st, self._values(st.hp, Q[sl], X32[sl]), s == 0)
                 rows[sl], ok[sl], lo[sl], hi[sl] = r, o, a, b
-        nodes = _depth(g, P)
+        # one shared tree: the call descends it once, in the X^I search that every good input
+        # makes first; the other sets reuse its leaf
+        nodes = _depth(g, P) if s == 0 else np.zeros(n, dtype=np.int64)
         return _SetWalk(listed, coords, box_ok, rows, ok & box_ok, lo, hi, nodes)
 
     def _chunks(self, n: int, rows: int) -> list[slice]:
@@ -274,7 +280,7 @@ class LawModel:
         which stops at the first polytope that holds."""
         c, b = self.costs, self.budget
         m = w.listed.shape[1]
-        cut_set = work + c.need_set > b
+        cut_set = work + (c.need_set if xi else c.sets) > b
         go = ~cut_set
         work += np.where(go, c.sets + c.nodes * w.nodes, 0)
         listed = w.listed & go[:, None]
@@ -359,6 +365,16 @@ class LawModel:
 
     def __call__(self, X_si: NDArray[Any]) -> LawResult:
         return self.search(X_si).result
+
+
+def work_costs(t: LawTables, costs: LawCosts | None = None) -> WorkCosts:
+    """The work units the C law counts per operation (``costs``, default ``DEFAULT_COSTS``)
+    and the deepest leaf of any set (the descent it reserves)."""
+    c = DEFAULT_COSTS if costs is None else costs
+    if c.rows < 1:
+        raise ValueError("law costs: a row must cost at least one work unit")
+    depth = max((int(tree_depths(g).max(initial=0)) for g in t.index.sets), default=0)
+    return WorkCosts(c.sets, c.nodes, c.candidates, c.coords, c.box_pass, c.rows, depth)
 
 
 def _depth(g: TreeSet, P: IntArray) -> IntArray:

@@ -80,17 +80,15 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from etcgen.geometry.tolerances import ELIM_ZERO_COEF
+from etcgen.law.index import KIND_LOWER, KIND_STATE, KIND_UPPER, LawCosts, LawIndex, PolyRows
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.augmented import I_R, I_TH, NXB
-
-if TYPE_CHECKING:
-    from etcgen.law.index import LawIndex
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -136,7 +134,6 @@ GAMMA6 = 6 * U32 / (1 - 6 * U32)
 TINY32 = 6 * 2.0**-149
 
 NUMERIC = ("fixed", "float")
-KIND_STATE, KIND_UPPER, KIND_LOWER = 0, 1, -1
 
 
 class LawTablesError(ValueError):
@@ -703,14 +700,13 @@ def _index(
     polys = ([art.region(k) for k in range(art.n_regions)], art.xi_pieces())
     boxes = (projection_boxes(polys[0]), projection_boxes(polys[1]))
     store = ordered_store(store, forms, boxes, quant.scale, du_max)
-    index = build_index(
+    index = build_index(  # per-set trees: the search while the encoding is chosen
         quant,
         boxes[0],
         boxes[1],
         np.diff(store.reg_first),
         np.diff(store.xi_first),
         art.arrays["region_level"],
-        polys,
     )
     return store, index
 
@@ -779,7 +775,8 @@ def _build_tables(art: ControllerArtifact, numeric: str) -> LawTables:
     if numeric != "fixed":
         floats = encode_float(forms, quant)
         _check_margin(art, numeric, floats.tightening)
-        return tables(None)
+        t0 = tables(None)
+        return dataclasses.replace(t0, index=point_location(t0, art))
     budget = TIGHTENING_BUDGET_FRACTION * float(m["margins"]["target_margin"])
     X, ref_level = _agreement_states(art)
     t = None
@@ -789,4 +786,68 @@ def _build_tables(art: ControllerArtifact, numeric: str) -> LawTables:
             break
     assert t is not None and t.fixed is not None  # the all-32-bit layout closes the sequence
     _check_margin(art, numeric, t.fixed.tightening)
-    return t
+    return dataclasses.replace(t, index=point_location(t, art))
+
+
+def poly_rows(t: LawTables) -> PolyRows:
+    """The polytopes of fixed-point tables in the C numbering, for the point-location tree."""
+    from etcgen.law.index import BOX_OFFSET, BOX_SHIFT
+
+    f, ix = t.fixed, t.index
+    box = np.concatenate([ix.region_box, ix.xi_box]).astype(np.int64)
+    pbox = box[:, np.argsort(ix.box_perm), :]
+    qmax = t.quant.qmax.astype(np.int64)
+    lo = np.maximum((pbox[:, :NXB, 0] << BOX_SHIFT) - BOX_OFFSET, -qmax)
+    hi = np.minimum(((pbox[:, :NXB, 1] + 1) << BOX_SHIFT) - 1 - BOX_OFFSET, qmax)
+    refs = [t.store.polytope_refs(False, k) for k in range(t.regions)]
+    refs += [t.store.polytope_refs(True, k) for k in range(ix.xi_box.shape[0])]
+    hp = np.concatenate(refs).astype(np.int64)
+    seg = np.r_[0, np.cumsum([r.size for r in refs])].astype(np.int64)
+    assert ix.ranges is not None
+    if f is None:  # float rows: no certified exits or covers (every row counted)
+        z = np.zeros(hp.size, dtype=np.int64)
+        return PolyRows(
+            ix.ranges,
+            box,
+            np.stack([lo, hi], axis=2),
+            seg,
+            np.zeros((hp.size, NXB), np.int64),
+            z,
+            t.forms.kind[hp].astype(np.int64),
+            z,
+            int(t.du_max_q),
+            qmax,
+            ix.box_perm,
+            certified=False,
+        )
+    return PolyRows(
+        R=ix.ranges,
+        box=box,
+        qbox=np.stack([lo, hi], axis=2),
+        seg=seg,
+        W=f.W[hp].astype(np.int64),
+        C2k=f.C[hp].astype(np.int64) << f.k[hp].astype(np.int64),
+        kind=t.forms.kind[hp].astype(np.int64),
+        sh=f.sh[hp].astype(np.int64),
+        du_max_q=int(t.du_max_q),
+        qmax=qmax,
+        perm=ix.box_perm,
+    )
+
+
+def point_location(
+    t: LawTables, art: ControllerArtifact, costs: LawCosts | None = None
+) -> LawIndex:
+    """The index of the tables with the shared point-location tree (``index.shared_tree``),
+    its lists pruned to the polytopes that meet their cell (LPs on the artifact's polytopes)."""
+    from etcgen.law.index import DEFAULT_COSTS, pruned_shared, shared_tree
+
+    c = DEFAULT_COSTS if costs is None else costs
+    pr = poly_rows(t)
+    R, P = t.regions, t.index.xi_box.shape[0]
+    items = [np.arange(R, R + P, dtype=np.int64)] + [g.items for g in t.index.sets[1:]]
+    names = [g.name for g in t.index.sets]
+    sets, bound = shared_tree(pr, items, names, c, R)
+    grown = dataclasses.replace(t.index, sets=sets, leaf_bound=bound)
+    polys = ([art.region(k) for k in range(art.n_regions)], art.xi_pieces())
+    return pruned_shared(grown, pr, polys, t.quant, c)

@@ -1,6 +1,7 @@
-"""The work bounds of the C law (etcgen/law/cost.py) on the SMALL artifact: the exact box
-depth against brute force, leaf cells against the tree descent, and the static bounds against
-the operation counts of every test state (the counts themselves are checked against QEMU in
+"""The work bounds of the C law (etcgen/law/cost.py, etcgen/law/index.py) on the SMALL
+artifact: the exact box depth against brute force, leaf cells against the tree descent, the
+cover certificate against the model, and the static bound of a complete search against the
+operation counts of every test state (the counts themselves are checked against QEMU in
 tests/sil/test_pil_budget.py)."""
 
 from __future__ import annotations
@@ -11,16 +12,10 @@ import itertools
 import numpy as np
 import pytest
 
-from etcgen.law.cost import (
-    DEFAULT_COSTS,
-    OPS,
-    count_ops,
-    leaf_cells,
-    leaf_depths,
-    max_weight_point,
-    refined_bound,
-    static_bound,
-)
+from etcgen.law.cost import DEFAULT_COSTS, OPS, count_ops, leaf_cells, static_bound
+from etcgen.law.index import cell_work, max_weight_point
+from etcgen.law.model import LawModel
+from etcgen.law.tables import poly_rows
 from etcgen.synthesis.augmented import I_R, I_TH
 from tests.codegen.conftest import Emitted
 
@@ -39,35 +34,79 @@ def test_max_weight_point_equals_brute_force() -> None:
         assert max_weight_point(lo, hi, w) == brute
 
 
-def test_leaf_cells_hold_the_states_of_their_leaf(
+def _p(t, X):  # type: ignore[no-untyped-def]
+    good, _, Q = t.quant.quantize(X)
+    return np.column_stack([Q, Q[:, I_R] - Q[:, I_TH]])[good], good
+
+
+def test_sets_share_one_tree_whose_cells_hold_their_states(
     fixed_law: Emitted, states: dict[str, np.ndarray]
 ) -> None:
     t = fixed_law.tables
-    X = np.vstack([states["uniform"], states["outside"]])
-    good, _, Q = t.quant.quantize(X)
-    P = np.column_stack([Q, Q[:, I_R] - Q[:, I_TH]])[good]
-    for g in t.index.sets:
-        cells = leaf_cells(g)[g.leaf_of(P)]
-        assert np.all((cells[:, :, 0] <= P) & (P <= cells[:, :, 1]))
+    P, _ = _p(t, np.vstack([states["uniform"], states["outside"]]))
+    g0 = t.index.sets[0]
+    for g in t.index.sets[1:]:
+        assert g.root == g0.root and np.array_equal(g.child, g0.child)
+        assert np.array_equal(g.thr, g0.thr) and np.array_equal(g.axis, g0.axis)
+    cells = leaf_cells(g0)[g0.leaf_of(P)]
+    assert np.all((cells[:, :, 0] <= P) & (P <= cells[:, :, 1]))
+
+
+def test_a_cover_holds_at_every_state_of_its_cell(
+    fixed_law: Emitted, states: dict[str, np.ndarray]
+) -> None:
+    """Where the certificate says a polytope covers a cell (small cells around in-set test
+    states), the bit-exact model accepts every sampled state of that cell in it (box, rows and
+    a non-empty interval); a polytope whose rows' exit it certifies rejects them all."""
+    from etcgen.law.cost import q_to_si
+
+    t = fixed_law.tables
+    pr = poly_rows(t)
+    rng = np.random.default_rng(3)
+    P, _ = _p(t, states["uniform"][:60])
+    full = LawModel(t, full_scan=True)
+    covered = rejected = 0
+    for p in P:
+        half = np.full(6, 2**12, dtype=np.int64)
+        cell = np.stack([p - half, p + half], axis=1)
+        q = p[None, :5] + rng.integers(-(2**12), 2**12 + 1, size=(40, 5))
+        X = np.array([q_to_si(t, x) for x in q])
+        Pq, ok = _p(t, X)
+        inside = np.all((cell[None, :, 0] <= Pq) & (Pq <= cell[None, :, 1]), axis=1)
+        Xin = X[ok][inside]
+        if Xin.shape[0] == 0:
+            continue
+        for s, g in enumerate(t.index.sets[1:], start=1):
+            cw = cell_work(pr, g.items, cell)
+            w = full._walk(s, *_qpx(t, Xin))
+            assert np.all(w.ok[:, cw.covers]), s
+            covered += int(cw.covers.sum())
+            exits = cw.meets & (cw.rows < pr.seg[g.items + 1] - pr.seg[g.items])
+            assert not np.any(w.ok[:, exits]), s
+            rejected += int(exits.sum())
+    assert covered > 0 and rejected > 0
+
+
+def _qpx(t, X):  # type: ignore[no-untyped-def]
+    _, X32, Q = t.quant.quantize(X)
+    return Q, np.column_stack([Q, Q[:, I_R] - Q[:, I_TH]]), X32
 
 
 @pytest.mark.parametrize("law", ["fixed", "float"])
-def test_static_bounds_cover_every_state(
+def test_static_bound_covers_every_state(
     law: str, fixed_law: Emitted, float_law: Emitted, states: dict[str, np.ndarray]
 ) -> None:
+    """The bound of a complete search (no work budget) prices at least every state's counts;
+    the one stored in the manifest at emit time is the one recomputed from the tables."""
     e = fixed_law if law == "fixed" else float_law
     t = e.tables
     X = np.vstack(list(states.values()))
-    counts = count_ops(t, X)
-    bound = static_bound(t.index, t.quant.qmax, DEFAULT_COSTS)
-    for op in OPS:
-        assert counts[op].max() <= bound["counts"][op], op
-    priced = DEFAULT_COSTS.price(counts)
+    priced = DEFAULT_COSTS.price(count_ops(t, X))
+    bound = static_bound(t)
     assert priced.max() <= bound["instructions"]
-    refined = refined_bound(t, DEFAULT_COSTS, nodes=5)
-    assert priced.max() <= refined["instructions"] <= bound["instructions"]
     assert e.manifest["index"]["static_bound"]["instructions"] == bound["instructions"]
-    assert e.manifest["index"]["worst_case_rows"] <= e.manifest["index"]["crude_rows"]
+    # a leaf costs its descent at least: the deepest leaf's descent is within the bound
+    assert bound["instructions"] >= DEFAULT_COSTS.nodes * bound["max_depth"]
 
 
 def test_bad_inputs_cost_no_search(fixed_law: Emitted, states: dict[str, np.ndarray]) -> None:
@@ -75,21 +114,19 @@ def test_bad_inputs_cost_no_search(fixed_law: Emitted, states: dict[str, np.ndar
     assert all(int(counts[op].max()) == 0 for op in OPS)
 
 
-def test_bounds_of_empty_leaves(fixed_law: Emitted) -> None:
-    """A leaf without candidates costs its descent only (no box test, no row)."""
+def test_bound_of_empty_lists(fixed_law: Emitted) -> None:
+    """Lists without candidates cost nothing beyond the descent: emptying every list leaves
+    the fixed part and the deepest descent."""
     t = fixed_law.tables
-    g = t.index.sets[-1]
-    empty = dataclasses.replace(
-        g, leaf_start=np.zeros_like(g.leaf_start), leaf_items=g.leaf_items[:0]
+    sets = tuple(
+        dataclasses.replace(g, leaf_start=np.zeros_like(g.leaf_start), leaf_items=g.leaf_items[:0])
+        for g in t.index.sets
     )
-    sets = (*t.index.sets[:-1], empty)
     t0 = dataclasses.replace(t, index=dataclasses.replace(t.index, sets=sets))
-    full = refined_bound(t, DEFAULT_COSTS, nodes=0)
-    less = refined_bound(t0, DEFAULT_COSTS, nodes=0)
-    nodes = DEFAULT_COSTS.nodes * int(leaf_depths(empty).max(initial=0))
-    assert less["per_set"][-1]["instructions"] == DEFAULT_COSTS.sets + nodes
-    assert less["instructions"] < full["instructions"]
-    assert static_bound(t0.index, t.quant.qmax, DEFAULT_COSTS)["per_set"][-1]["counts"]["rows"] == 0
+    less = static_bound(t0)
+    want = DEFAULT_COSTS.fixed + DEFAULT_COSTS.sets * len(sets)
+    assert less["instructions"] == want + DEFAULT_COSTS.nodes * less["max_depth"]
+    assert less["instructions"] < static_bound(t)["instructions"]
 
 
 def test_budget_bound_takes_the_smallest_admissible_cost_model(

@@ -10,7 +10,14 @@ import pytest
 
 from etcgen.cli import main
 from etcgen.codegen.cross import cross_tools_available
-from etcgen.codegen.mcu import BUDGET_S, McuError, check, check_text, load_profiles
+from etcgen.codegen.mcu import (
+    BUDGET_S,
+    McuError,
+    check,
+    check_text,
+    default_profile,
+    load_profiles,
+)
 from tests.codegen.conftest import Emitted
 
 
@@ -29,6 +36,30 @@ def test_mcu_profiles_and_budget() -> None:
     assert "not measured" in check_text(r)
     with pytest.raises(McuError, match="unknown MCU profile 'x'; allowed: nxp_s32k144"):
         check("x", 0, 0, None)
+
+
+def test_application_reserve_and_default_profile(tmp_path: Path) -> None:
+    """The controller must fit the part's flash less the application reserve; the default
+    profile is the 2 MB S32K148 class, the S32K144 keeps 64 KB for the application."""
+    ps = load_profiles()
+    d = default_profile(ps)
+    assert d.name == "nxp_s32k148" and d.flash_bytes == 2048 * 1024
+    s144 = ps["nxp_s32k144"]
+    assert s144.reserve_bytes == 64 * 1024
+    room = s144.controller_flash_bytes
+    assert room == (512 - 64) * 1024
+    assert check(s144, room, 0, None, {"law": room - 1})["flash"]["fits"] is True
+    r = check(s144, room + 1, 0, None, {"law": room})
+    assert r["flash"]["fits"] is False and "less the application's 65536" in check_text(r)
+    bad = tmp_path / "p.toml"
+    bad.write_text(
+        '[a]\npart = "A"\ncore = "M4"\nclock_hz = 1\nflash_kib = 64\nsram_kib = 8\n'
+        'reserve_kib = 64\ncpi = 1.0\ncpi_note = "x"\n'
+    )
+    with pytest.raises(McuError, match=r"reserve_kib = 64 must lie in \[0, flash_kib = 64\)"):
+        load_profiles(bad)
+    with pytest.raises(McuError, match="0 marked default"):
+        default_profile({k: v for k, v in ps.items() if not v.default})
 
 
 def test_check_reads_a_worst_case_file(fixed_law: Emitted, tmp_path: Path) -> None:

@@ -34,7 +34,7 @@ if not tools_available():
     pytest.skip("arm-none-eabi-gcc or qemu-system-arm not installed", allow_module_level=True)
 
 #: Small enough for CI (the default `etcgen pil` run uses 400 per kind and 60 sub-cells).
-SIZES = AdversarialSizes(per_region=1, other=120, steps=120, refine_nodes=4)
+SIZES = AdversarialSizes(per_region=1, other=120, steps=120, deep_leaves=20)
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +59,7 @@ def test_static_bound_covers_every_measured_call(report: dict[str, Any]) -> None
     adv, sb = report["adversarial"], report["static_bound"]
     assert adv["etc_law"]["all"]["worst"] <= sb["etc_law"]
     assert adv["etc_step"]["worst"] <= sb["etc_step"]
-    assert sb["etc_law"] <= sb["box_depth"]["instructions"]
+    assert sb["etc_law"] <= sb["complete_search"]["instructions"]
     wb = sb["work_budget"]  # the budget's bound: the search never exceeds its work units
     assert wb["budget"] == c_budget(load_params().firmware.law_work_budget)
     assert sb["etc_law"] <= wb["etc_law"] and wb["largest_cost_ratio"] > 0.5
