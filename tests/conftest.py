@@ -20,13 +20,29 @@ from etcgen.synthesis.controller import cached_synthesis, synthesize
 
 #: Worker processes for the default synthesis (CI has 2 cores).
 SYNTH_JOBS = 2
-#: Fixtures that need the full default synthesis: their tests belong to the slow tier.
-SLOW_FIXTURES = frozenset({"default_artifact"})
+#: Fixtures whose tests belong to the slow tier: the full default synthesis, and the ~10 000
+#: back-to-back states of the small law (a minute and a half to classify).
+SLOW_FIXTURES = frozenset({"default_artifact", "states"})
+#: Tests (node-id prefixes) that take more than about ten seconds of CPU on their own: a
+#: synthesis on a process pool or a dask cluster, the CLI's full runs, the DT-vs-CT validation
+#: classes, MISRA and fuzzing campaigns, a second model build for the determinism check.
+SLOW_TESTS = (
+    "tests/synthesis/test_artifact.py::test_same_artifact_on_a_dask_cluster",
+    "tests/synthesis/test_artifact.py::test_same_artifact_on_a_process_pool",
+    "tests/test_cli.py::test_synth_verify_json",
+    "tests/test_cli.py::test_model_validate_and_plot",
+    "tests/test_cli.py::test_emit_and_check",
+    "tests/model/test_pwa.py::test_dt_against_ct_per_input_class",
+    "tests/kit/test_misra.py::",
+    "tests/kit/test_fuzz.py::",
+    "tests/codegen/test_model_c.py::test_generation_is_deterministic",
+)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
-        if SLOW_FIXTURES.intersection(getattr(item, "fixturenames", ())):
+        slow_fixture = SLOW_FIXTURES.intersection(getattr(item, "fixturenames", ()))
+        if slow_fixture or item.nodeid.startswith(SLOW_TESTS):
             item.add_marker(pytest.mark.slow)
 
 
