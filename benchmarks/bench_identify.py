@@ -1,13 +1,16 @@
 """Identification of drawn throttles from the shipped plan: identified against true values.
 
-For each of ``--draws`` throttles drawn from the robustness spread the shipped excitation plan
+For each of ``--draws`` throttles drawn from the robustness spread (``etcgen.bench.robust``:
+draw number seed + i) the shipped excitation plan
 (``etcgen identify --experiment``) is run on the CT plant (``etcgen.model.plant``, located
 switching events) with the sensor's quantisation (``etcgen.model.sensor``), logged once with and
 once without a current column at 1 mA resolution, and identified with the default file as BASE.
 Prints per parameter the worst error of the draws, against the bounds (and goals: half), and
-the wall time of the slowest identification.
+the wall time of the slowest identification. A constant load torque is not separable from the
+spring preloads (it adds to the spring on both segments), so the preloads are compared as the
+angle sees them: above + m_L and below - m_L.
 
-    python benchmarks/bench_identify.py [--draws 20] [--json FILE]
+    python benchmarks/bench_identify.py [--draws 20] [--json FILE] [--closed-loop 3] [--results]
 """
 
 from __future__ import annotations
@@ -19,33 +22,21 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+import results  # benchmarks/results.py: --results writes docs/results.md
 
+from etcgen.bench.robust import Throttle, draw_plant
 from etcgen.config import ConfigError, ThrottleParams, load_params
-from etcgen.identify.fit import fit
+from etcgen.identify.fit import MAX_EVALUATIONS, fit
 from etcgen.identify.logs import read_log, write_log
 from etcgen.identify.plan import build_plan
 from etcgen.model.plant import ThrottlePlant
 from etcgen.model.sensor import AngleSensor
 
-#: The spread a real throttle meets (factors on the default file, theta_LH shift in degrees,
-#: constant load torque in N m motor side), each uniform and independent.
-SPREAD = {
-    "R_a": (0.85, 1.35),
-    "K": (0.88, 1.05),
-    "J": (0.9, 1.15),
-    "M_C": (0.75, 1.2),
-    "preload": (0.9, 1.1),
-    "slope": (0.85, 1.15),
-    "theta_LH": (-0.25, 0.25),
-    "sigma1": (0.5, 1.5),
-    "m_L": (-0.0008, 0.0008),
-}
 #: Bounds on |identified - true| (relative, or degrees for theta_LH); the goals are half.
 BOUNDS = {
     "R_a_ohm": 0.05,
@@ -59,77 +50,51 @@ BOUNDS = {
 CURRENT_RESOLUTION_A = 1e-3
 
 
-def draw_throttle(p: ThrottleParams, seed: int) -> ThrottleParams:
-    """One admissible throttle of SPREAD (the preloads above the drawn M_C), redrawn if not."""
-    rng = np.random.default_rng(seed)
-    for _ in range(100):
-        f = {k: float(rng.uniform(*v)) for k, v in SPREAD.items()}
-        pre = [float(rng.uniform(*SPREAD["preload"])) for _ in range(2)]
-        slo = [float(rng.uniform(*SPREAD["slope"])) for _ in range(2)]
-        m, s = p.motor, p.spring
-        d = p.to_dict()
-        d["motor"].update(
-            R_a_ohm=m.R_a_ohm * f["R_a"],
-            K_t_Nm_per_A=m.K_t_Nm_per_A * f["K"],
-            K_v_V_s_per_rad=m.K_v_V_s_per_rad * f["K"],
-            J_kg_m2=m.J_kg_m2 * f["J"],
-        )
-        d["friction"].update(
-            M_C_Nm=p.friction.M_C_Nm * f["M_C"],
-            sigma1_Nm_s_per_rad=p.friction.sigma1_Nm_s_per_rad * f["sigma1"],
-        )
-        d["spring"].update(
-            above_preload_Nm=s.above_preload_Nm * pre[0],
-            below_preload_Nm=s.below_preload_Nm * pre[1],
-            above_slope_Nm_per_deg=s.above_slope_Nm_per_deg * slo[0],
-            below_slope_Nm_per_deg=s.below_slope_Nm_per_deg * slo[1],
-            theta_LH_deg=s.theta_LH_deg + f["theta_LH"],
-        )
-        d["load"]["m_L_Nm"] = f["m_L"]
-        try:
-            from etcgen.config import params_from_dict
-
-            return params_from_dict(d)
-        except ConfigError:
-            continue
-    raise RuntimeError(f"no admissible throttle in 100 draws (seed {seed})")
-
-
-def record_plan(q: ThrottleParams, u: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """The plan run on throttle q: quantised angle and the true current at each sample start."""
+def record_plan(thr: Throttle, u: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The plan run on a drawn throttle: quantised angle and the true current at each sample
+    start (the angle read before the sample's voltage acts)."""
+    q, m_L = thr.params, thr.m_L_Nm
     plant = ThrottlePlant(q)
-    plant.reset_at_rest(q.spring.theta_LH_deg, u=float(u[0]), m_L=q.load.m_L_Nm)
+    plant.reset_at_rest(q.spring.theta_LH_deg, u=float(u[0]), m_L=m_L)
     sensor = AngleSensor.from_params(q)
     th = np.empty(len(u))
     cur = np.empty(len(u))
     for k, uk in enumerate(u):
         th[k] = sensor.read(plant.theta_deg)
         cur[k] = plant.current_A(float(uk))
-        plant.step(float(uk), q.load.m_L_Nm, duration=dt)
+        plant.step(float(uk), m_L, duration=dt)
     return th, cur
 
 
-def true_value(q: ThrottleParams, name: str) -> float:
-    for sec in ("motor", "friction", "spring", "load"):
+def true_value(thr: Throttle, name: str) -> float:
+    """The true value of a fitted parameter; the preloads as the angle sees them: a constant
+    load torque adds to the spring on both segments (above + m_L, below - m_L)."""
+    q = thr.params
+    if name == "above_preload_Nm":
+        return q.spring.above_preload_Nm + thr.m_L_Nm
+    if name == "below_preload_Nm":
+        return q.spring.below_preload_Nm - thr.m_L_Nm
+    for sec in ("motor", "friction", "spring"):
         if hasattr(getattr(q, sec), name):
             return float(getattr(getattr(q, sec), name))
     raise KeyError(name)
 
 
-def errors(q: ThrottleParams, values: dict[str, float], base: ThrottleParams) -> dict[str, float]:
+def errors(thr: Throttle, values: dict[str, float], base: ThrottleParams) -> dict[str, float]:
     """Identified against true: relative errors, theta_LH in degrees; without R_a fitted the
     R_a-proportional ones (J, M_C, preloads) also as products with R_a."""
+    q = thr.params
     out = {}
     for name in BOUNDS:
         if name not in values:
             continue
-        tv = true_value(q, name)
+        tv = true_value(thr, name)
         out[name] = values[name] - tv if name == "theta_LH_deg" else values[name] / tv - 1.0
     if "R_a_ohm" not in values:
         r_true = q.motor.R_a_ohm
         r_base = base.motor.R_a_ohm
         for name in ("J_kg_m2", "M_C_Nm", "above_preload_Nm", "below_preload_Nm"):
-            out[name + " x R_a"] = values[name] * r_base / (true_value(q, name) * r_true) - 1.0
+            out[name + " x R_a"] = values[name] * r_base / (true_value(thr, name) * r_true) - 1.0
     return out
 
 
@@ -138,28 +103,40 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--draws", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", metavar="FILE", default=None)
+    ap.add_argument("--max-evaluations", type=int, default=MAX_EVALUATIONS, help="per fit")
+    ap.add_argument(
+        "--closed-loop",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also identify -> synth -> emit -> SIL for the first N draws (a synthesis each)",
+    )
+    ap.add_argument("--only-closed-loop", action="store_true", help="skip the identification table")
     args = ap.parse_args(argv)
     base = load_params()
+    if args.only_closed_loop:
+        print(closed_loop(base, args.closed_loop, args.seed, Path("build/identify")))
+        return 0
     plan = build_plan(base)
     dt = float(plan.t_s[1] - plan.t_s[0])
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for d in range(args.draws):
-            q = draw_throttle(base, args.seed + d)
-            th, cur = record_plan(q, plan.u_volt, dt)
+            thr = draw_plant(base, args.seed + d)
+            th, cur = record_plan(thr, plan.u_volt, dt)
             cur_q = CURRENT_RESOLUTION_A * np.round(cur / CURRENT_RESOLUTION_A)
             for with_current in (True, False):
                 path = Path(tmp) / f"draw{d}_{int(with_current)}.csv"
                 write_log(path, plan.t_s, plan.u_volt, th, cur_q if with_current else None)
                 t0 = time.perf_counter()
                 try:
-                    res = fit([read_log(path, base)], base)
+                    res = fit([read_log(path, base)], base, max_nfev=args.max_evaluations)
                 except ConfigError as exc:
                     rows.append({"draw": d, "current": with_current, "error": str(exc)})
                     print(f"draw {d:2d} current={with_current}: {exc}", flush=True)
                     continue
                 wall = time.perf_counter() - t0
-                err = errors(q, res.values, base)
+                err = errors(thr, res.values, base)
                 rows.append(
                     {
                         "draw": d,
@@ -179,9 +156,73 @@ def main(argv: list[str] | None = None) -> int:
                     flush=True,
                 )
     print(summary_table(rows))
+    if args.closed_loop:
+        print(closed_loop(base, args.closed_loop, args.seed, Path("build/identify")))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
     return 0
+
+
+def closed_loop(base: ThrottleParams, n: int, seed: int, out_dir: Path) -> str:
+    """identify -> synth -> emit -> SIL on the throttle itself, for the first n draws, next to
+    the law of the default file on the same throttle; every step of the paper's scenarios
+    judged by the nominal demands (etcgen.bench.metrics.STEP_LIMITS)."""
+    from etcgen.bench.metrics import STEP_LIMITS
+    from etcgen.bench.sil import make_controllers, run_one
+    from etcgen.config import default_config_path
+    from etcgen.identify.report import parameter_file, write_parameter_file
+    from etcgen.model.scenarios import SCENARIOS
+    from etcgen.synthesis.controller import cached_synthesis
+
+    plan = build_plan(base)
+    dt = float(plan.t_s[1] - plan.t_s[0])
+    default_art, _, _ = cached_synthesis(base)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lines = [
+        f"{'draw':>4} {'law':<10} {'steps':>5} {'meet':>5} {'settle small ms':>15} "
+        f"{'settle 15deg ms':>15} {'over deg':>8} {'u p2p mV':>8}  misses"
+    ]
+    for d in range(n):
+        thr = draw_plant(base, seed + d)
+        th, cur = record_plan(thr, plan.u_volt, dt)
+        cur_q = CURRENT_RESOLUTION_A * np.round(cur / CURRENT_RESOLUTION_A)
+        log_path = out_dir / f"draw{seed + d}.csv"
+        write_log(log_path, plan.t_s, plan.u_volt, th, cur_q)
+        res = fit([read_log(log_path, base)], base)
+        toml = out_dir / f"draw{seed + d}.toml"
+        ident = write_parameter_file(
+            toml, parameter_file(default_config_path().read_text(), res, [str(log_path)])
+        )
+        t0 = time.perf_counter()
+        art, _, reused = cached_synthesis(ident)
+        print(
+            f"draw {seed + d}: synthesis {'reused' if reused else 'done'} in "
+            f"{time.perf_counter() - t0:.0f} s",
+            flush=True,
+        )
+        for label, a, p in (("identified", art, ident), ("default", default_art, base)):
+            ctrl = make_controllers(["optimal"], a, p)["optimal"]
+            steps = []
+            for sc in SCENARIOS.values():
+                r = run_one("optimal", ctrl, sc, p, thr.params, const_load_Nm=thr.m_L_Nm)
+                steps += r.steps
+            miss: dict[str, int] = {}
+            for s in steps:
+                for v in STEP_LIMITS.violations(s):
+                    miss[v] = miss.get(v, 0) + 1
+            meet = sum(not STEP_LIMITS.violations(s) for s in steps)
+            small = [s.settling_s for s in steps if STEP_LIMITS.is_small(s)]
+            large = [s.settling_s for s in steps if abs(s.step_deg) > 10.0]
+            lines.append(
+                f"{seed + d:>4} {label:<10} {len(steps):>5} {meet:>5} "
+                f"{1e3 * max(small, default=float('nan')):>15.1f} "
+                f"{1e3 * max(large, default=float('nan')):>15.1f} "
+                f"{max(s.overshoot_deg for s in steps):>8.3f} "
+                f"{1e3 * max(s.u_p2p_ss_V for s in steps):>8.1f}  "
+                + (", ".join(f"{k} {v}" for k, v in sorted(miss.items())) or "-")
+            )
+            print(lines[-1], flush=True)
+    return "\n".join(lines)
 
 
 def summary_table(rows: list[dict]) -> str:
@@ -225,4 +266,4 @@ def summary_table(rows: list[dict]) -> str:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    results.run(main)

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from etcgen.config import ConfigError, ThrottleParams, default_config_path
+from etcgen.identify.fit import MAX_EVALUATIONS
 
 
 def add_parser(subparsers: Any) -> None:
@@ -24,7 +25,9 @@ def add_parser(subparsers: Any) -> None:
     i.add_argument("--sample-ms", type=float, default=1.0, help="plan sample time (default 1)")
     i.add_argument("--plot", metavar="DIR", default=None, help="measured vs simulated angle")
     i.add_argument("--quiet", action="store_true", help="no progress bar")
-    i.add_argument("--max-evaluations", type=int, default=40, help="simulations of the fit at most")
+    i.add_argument(
+        "--max-evaluations", type=int, default=MAX_EVALUATIONS, help="fit iterations at most"
+    )
     i.set_defaults(func=cmd_identify)
 
 

@@ -38,6 +38,9 @@ Array = NDArray[np.float64]
 
 #: Last share of every log held out of the fit for validation.
 HOLDOUT_SHARE = 0.15
+#: Least-squares iterations at most (each one simulation and one batched Jacobian): the fit
+#: of the shipped plan settles within them from the quasi-static start.
+MAX_EVALUATIONS = 25
 #: Forward-difference step of the Jacobian in the scaled parameters (factors on BASE, or
 #: 0.1 deg / 0.1 M_C units): large against the simulation's event-time resolution, small
 #: against the parameters' spread.
@@ -192,6 +195,22 @@ def quasi_static_guess(logs: Sequence[BenchLog], base: ThrottleParams) -> dict[s
     return guess
 
 
+def _emf_guess(logs: Sequence[BenchLog], base: ThrottleParams, r_a: float) -> float | None:
+    """K_v = (K_ch u - R_a i_a) / omega on the slowly sliding samples (eq. 1, di/dt = 0)."""
+    m = base.motor
+    num, den = 0.0, 0.0
+    for log in logs:
+        if log.current is None:
+            continue
+        v = _smooth_speed(log)
+        w_m = v / base.deg_per_motor_rad
+        steady = (np.abs(v) > 20.0) & (np.abs(v) < QS_SPEED_DEG_S[1])
+        e = m.K_ch * log.u[steady] - r_a * log.current[steady]
+        num += float(np.sum(e * w_m[steady]))
+        den += float(np.sum(w_m[steady] ** 2))
+    return num / den if den > 0.0 else None
+
+
 def _current_guess(logs: Sequence[BenchLog], base: ThrottleParams) -> float | None:
     """R_a = K_ch u / i_a at rest (eq. 1 with omega = 0, di/dt = 0) where the current is large."""
     m = base.motor
@@ -245,7 +264,7 @@ def fit(
     logs: Sequence[BenchLog],
     base: ThrottleParams,
     progress: Callable[[int, float], None] | None = None,
-    max_nfev: int = 40,
+    max_nfev: int = MAX_EVALUATIONS,
 ) -> FitResult:
     """Fit FITTED (and R_a with a current column) to the logs; see the module docstring."""
     if len({lg.dt for lg in logs}) > 1:
@@ -313,6 +332,11 @@ def fit(
         scale = base.motor.R_a_ohm / r_guess
         guess = {k: v * scale for k, v in guess.items()}
         guess["R_a_ohm"] = r_guess
+        k_guess = _emf_guess(logs, base, r_guess)
+        if k_guess is not None and k_guess > 0.0:  # the torques of the balance scale with K_t
+            guess = {k: v * k_guess / base.motor.K_t_Nm_per_A for k, v in guess.items()}
+            guess["R_a_ohm"] = r_guess
+            guess["K_t_Nm_per_A"] = k_guess
     x_base = x_of({})
     x_qs = x_of(guess)
     sims = simulate([x_base, x_qs])
@@ -356,7 +380,7 @@ def fit(
         return J
 
     sol = least_squares(
-        fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac", max_nfev=max_nfev
+        fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=max_nfev
     )
     x = sol.x
     Jm = sol.jac

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from etcgen.config import ThrottleParams
 from etcgen.model.ct import FrictionMode, Segment
-from etcgen.model.plant import GUARD_TOL, MAX_EVENTS_PER_SAMPLE, ThrottlePlant
+from etcgen.model.plant import GUARD_TOL, MAX_EVENTS_PER_SAMPLE, ZENO_STEP, ThrottlePlant
 
 Array = NDArray[np.float64]
 
@@ -39,6 +39,7 @@ EVENT_LEVELS = 24
 
 _KEYS = [(fm, seg) for fm in FrictionMode for seg in Segment]
 _INDEX = {k: i for i, k in enumerate(_KEYS)}
+_PINNED = np.array([fm in (FrictionMode.STOP_LOW, FrictionMode.STOP_HIGH) for fm, _ in _KEYS])
 _N_STATE = 4  # [i_a, omega_m, theta, m_f] with armature dynamics (eq. 1)
 _N_AUG = _N_STATE + 3
 _MAX_GUARDS = 6
@@ -85,6 +86,12 @@ def dyadic_expm(M: Array, h: float, levels: int) -> Array:
     return out
 
 
+def _dyadic_levels(frac: float) -> list[int]:
+    """Levels j (pieces 2^-j) whose sum is frac in [0, 1] to 2^-EVENT_LEVELS, largest last."""
+    n = round(frac * 2**EVENT_LEVELS)
+    return [j for j in range(EVENT_LEVELS, -1, -1) if n >> (EVENT_LEVELS - j) & 1]
+
+
 class BatchPlant:
     """A batch of CT plants (one parameter set each) driven by one held-input record."""
 
@@ -99,11 +106,13 @@ class BatchPlant:
         self.plants = [ThrottlePlant(p, armature=True, substep=self.h) for p in self.params]
         nk = len(_KEYS)
         self.phis = np.zeros((b, EVENT_LEVELS + 1, nk, _N_AUG, _N_AUG))
+        self.zeno = np.zeros((b, nk, _N_AUG, _N_AUG))
         self.G = np.zeros((b, nk, _MAX_GUARDS, _N_AUG))
         self.G[:, :, :, -1] = -1.0  # padding rows: never positive
         for i, plant in enumerate(self.plants):
             M = np.array([plant.model.modes[key].augmented for key in _KEYS])
             self.phis[i] = dyadic_expm(M, self.h, EVENT_LEVELS)
+            self.zeno[i] = dyadic_expm(M, ZENO_STEP, 0)[0]
             for k, key in enumerate(_KEYS):
                 g = plant.model.modes[key].G
                 self.G[i, k, : g.shape[0]] = g
@@ -148,7 +157,11 @@ class BatchPlant:
             uk = float(u[k])
             z[:, 4] = uk
             g0 = np.matmul(G, z[:, :, None])[:, :, 0]
-            for ii in np.flatnonzero(np.any(g0 > GUARD_TOL, axis=1)):
+            # a pinned plate is released by the model's selection at the sample, as in the
+            # plant's step: the pull-off guard row of a stop mode lacks the spring's constant
+            # term (CTModel._guards), so it cannot be relied on alone
+            again = np.any(g0 > GUARD_TOL, axis=1) | _PINNED[mode]
+            for ii in np.flatnonzero(again):
                 i = int(ii)
                 mode[i] = self._reselect(i, z[i], uk, float(mL[i]))
                 op[i], G[i] = self.step_op[i, mode[i]], self.G[i, mode[i]]
@@ -178,28 +191,21 @@ class BatchPlant:
         The sub-step is a queue of dyadic pieces h/2^j; a piece whose end crosses a guard is
         split in two, down to h/2^EVENT_LEVELS, where the crossing counts as located: the state
         is snapped onto the boundary of the guard crossed furthest (ThrottlePlant._snap) and
-        the next mode selected by the model's boundary rules (CTModel.select_mode). A switch
-        that would repeat at once into the same mode (a plate driven into a stop while its
-        presliding state pushes it off) creeps over the piece and is clamped to the travel, as
-        the plant does.
+        the next mode selected by the model's boundary rules (CTModel.select_mode), as the
+        plant does after its root finding.
         """
         plant = self.plants[i]
         model = plant.model
         z = z0.copy()
-        pieces = [0]
+        pieces = [0]  # levels j of the pieces h/2^j still to go, the next one last
         events = 0
-        creep = False
+        moved = True  # time has passed since the last switch (else a switch would repeat)
         while pieces:
             j = pieces.pop()
             zn = self.phis[i, j, mode] @ z
-            if creep:  # over the repeating switch, then back inside the travel
-                key, xs = model.select_mode(plant._clamp_travel(zn[:_N_STATE]), u, m_L)
-                z, mode, creep = zn, _INDEX[key], False
-                z[:_N_STATE] = xs
-                continue
             g = self.G[i, mode] @ zn
             if not np.any(g > GUARD_TOL):
-                z = zn
+                z, moved = zn, True
                 continue
             if j < EVENT_LEVELS:
                 pieces += [j + 1, j + 1]
@@ -208,9 +214,18 @@ class BatchPlant:
             crossed = int(np.argmax(g))
             snapped = plant._snap(zn[:_N_STATE], model.modes[key], crossed)
             new_key, xs = model.select_mode(snapped, u, m_L)
-            creep = new_key == key
             z = zn
             z[:_N_STATE] = xs
+            if new_key == key and not moved:
+                # the plant's rule for a switch that repeats at once (a plate driven into a
+                # stop while its presliding state pushes it off): creep ZENO_STEP ignoring the
+                # guard, then clamp to the travel and select again
+                left = sum(2.0**-lv for lv in pieces) * self.h - ZENO_STEP
+                z = self.zeno[i, _INDEX[key]] @ z
+                new_key, xs = model.select_mode(plant._clamp_travel(z[:_N_STATE]), u, m_L)
+                z[:_N_STATE] = xs
+                pieces = _dyadic_levels(max(left, 0.0) / self.h)
+            moved = False
             mode = _INDEX[new_key]
             events += 1
             if events > MAX_EVENTS_PER_SAMPLE:

@@ -34,12 +34,7 @@ def test_the_batch_follows_the_plant_through_stops_and_limp_home(
         ref_a = np.array(ref)
         assert ref_a.max() == pytest.approx(P.travel.theta_max_deg, abs=0.01)  # both stops
         assert ref_a.min() == pytest.approx(P.travel.theta_min_deg, abs=0.01)
-        # identical until the plate is driven into the lower stop; there the plant's creep over
-        # a repeating switch leaves it a few micro-degrees off the stop, and the release time
-        # (and so the trajectory) then differs
-        first_low = int(np.argmax(ref_a <= P.travel.theta_min_deg + 1e-3))
-        assert np.max(np.abs(out.theta_deg[j, :first_low] - ref_a[:first_low])) < 1e-6
-        assert np.sqrt(np.mean((out.theta_deg[j] - ref_a) ** 2)) < 0.1
+        assert np.max(np.abs(out.theta_deg[j] - ref_a)) < 1e-6
 
 
 def _throttle(r: float, k: float, j: float, mc: float, pre: float) -> object:
