@@ -103,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--draws", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", metavar="FILE", default=None)
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes of each fit")
     ap.add_argument("--max-evaluations", type=int, default=MAX_EVALUATIONS, help="per fit")
     ap.add_argument(
         "--closed-loop",
@@ -130,7 +131,9 @@ def main(argv: list[str] | None = None) -> int:
                 write_log(path, plan.t_s, plan.u_volt, th, cur_q if with_current else None)
                 t0 = time.perf_counter()
                 try:
-                    res = fit([read_log(path, base)], base, max_nfev=args.max_evaluations)
+                    res = fit(
+                        [read_log(path, base)], base, max_nfev=args.max_evaluations, jobs=args.jobs
+                    )
                 except ConfigError as exc:
                     rows.append({"draw": d, "current": with_current, "error": str(exc)})
                     print(f"draw {d:2d} current={with_current}: {exc}", flush=True)
@@ -188,7 +191,7 @@ def closed_loop(base: ThrottleParams, n: int, seed: int, out_dir: Path) -> str:
         cur_q = CURRENT_RESOLUTION_A * np.round(cur / CURRENT_RESOLUTION_A)
         log_path = out_dir / f"draw{seed + d}.csv"
         write_log(log_path, plan.t_s, plan.u_volt, th, cur_q)
-        res = fit([read_log(log_path, base)], base)
+        res = fit([read_log(log_path, base)], base, jobs=2)
         toml = out_dir / f"draw{seed + d}.toml"
         ident = write_parameter_file(
             toml, parameter_file(default_config_path().read_text(), res, [str(log_path)])

@@ -28,6 +28,7 @@ def add_parser(subparsers: Any) -> None:
     i.add_argument(
         "--max-evaluations", type=int, default=MAX_EVALUATIONS, help="fit iterations at most"
     )
+    i.add_argument("--jobs", type=int, default=2, help="worker processes of the fit (default 2)")
     i.set_defaults(func=cmd_identify)
 
 
@@ -90,7 +91,7 @@ def _identify(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
         bar.set_postfix(cost=f"{cost:.4g}")
 
     try:
-        res = fit(logs, p, progress=progress, max_nfev=args.max_evaluations)
+        res = fit(logs, p, progress=progress, max_nfev=args.max_evaluations, jobs=args.jobs)
     finally:
         bar.close()
     text = parameter_file(base_path.read_text(), res, list(args.logs))

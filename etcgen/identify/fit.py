@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,7 +41,7 @@ Array = NDArray[np.float64]
 HOLDOUT_SHARE = 0.15
 #: Least-squares iterations at most (each one simulation and one batched Jacobian): the fit
 #: of the shipped plan settles within them from the quasi-static start.
-MAX_EVALUATIONS = 25
+MAX_EVALUATIONS = 15
 #: Forward-difference step of the Jacobian in the scaled parameters (factors on BASE, or
 #: 0.1 deg / 0.1 M_C units): large against the simulation's event-time resolution, small
 #: against the parameters' spread.
@@ -84,6 +85,18 @@ FITTED: tuple[Param, ...] = (
     Param("theta_LH_deg", "spring", "shift", -20.0, 20.0, 0.1),
 )
 R_A = Param("R_a_ohm", "motor", "factor", 0.3, 3.0)
+#: Fitted as factors relative to K_t's (see fit()): the inertia and every torque.
+SCALE_WITH_K = frozenset(
+    {
+        "J_kg_m2",
+        "M_C_Nm",
+        "sigma1_Nm_s_per_rad",
+        "above_preload_Nm",
+        "above_slope_Nm_per_deg",
+        "below_preload_Nm",
+        "below_slope_Nm_per_deg",
+    }
+)
 
 
 def _with_values(base: ThrottleParams, values: dict[str, float]) -> ThrottleParams:
@@ -265,8 +278,46 @@ def fit(
     base: ThrottleParams,
     progress: Callable[[int, float], None] | None = None,
     max_nfev: int = MAX_EVALUATIONS,
+    jobs: int = 1,
 ) -> FitResult:
-    """Fit FITTED (and R_a with a current column) to the logs; see the module docstring."""
+    """Fit FITTED (and R_a with a current column) to the logs; see the module docstring.
+    ``jobs`` > 1 simulates the Jacobian's batch in that many worker processes."""
+    if jobs > 1:
+        with ProcessPoolExecutor(jobs) as ex:
+            return _fit(logs, base, progress, max_nfev, jobs, ex)
+    return _fit(logs, base, progress, max_nfev, 1, None)
+
+
+def _simulate_batch(
+    plist: list[ThrottleParams],
+    records: list[tuple[float, Array, float]],
+    lengths: list[int],
+    q: float,
+) -> list[tuple[Array, Array]]:
+    """Every parameter set through every log record (dt, u, first angle) from rest: the angle
+    and the current per log. The start is at rest at theta_LH where the first reading lies
+    within a quantum of it (a plate resting in the band), else at the first reading."""
+    out = []
+    for (dt, u, th_first), n in zip(records, lengths, strict=True):
+        th0 = []
+        for pp in plist:
+            lh = pp.spring.theta_LH_deg
+            th0.append(lh if abs(th_first - lh) <= q else th_first)
+        res = BatchPlant(plist, dt).run(
+            u[:n], np.array(th0), np.array([pp.load.m_L_Nm for pp in plist])
+        )
+        out.append((res.theta_deg, res.current_A))
+    return out
+
+
+def _fit(
+    logs: Sequence[BenchLog],
+    base: ThrottleParams,
+    progress: Callable[[int, float], None] | None,
+    max_nfev: int,
+    jobs: int,
+    pool: ProcessPoolExecutor | None,
+) -> FitResult:
     if len({lg.dt for lg in logs}) > 1:
         dts = ", ".join(f"{lg.path}: {lg.dt * 1e3:g} ms" for lg in logs)
         raise LogError(f"the logs have different sample times ({dts}): give one sample time")
@@ -281,39 +332,62 @@ def fit(
     def base_value(pr: Param) -> float:
         return float(getattr(getattr(base, pr.section), pr.name))
 
+    i_k = names.index("K_t_Nm_per_A")
+    # J and the torques are scaled with K_t: the angle pins their ratios to K_t firmly and K_t
+    # itself only weakly (through the back-EMF), so this puts the weak direction on one axis
+    with_k = np.array([pr.name in SCALE_WITH_K for pr in params])
+
     def values_of(x: Array) -> dict[str, float]:
         out = {}
-        for pr, xi in zip(params, x, strict=True):
+        for pr, xi, wk in zip(params, x, with_k, strict=True):
+            f = xi * (x[i_k] if wk else 1.0)
             out[pr.name] = (
-                base_value(pr) * xi if pr.kind == "factor" else base_value(pr) + xi * pr.unit
+                base_value(pr) * f if pr.kind == "factor" else base_value(pr) + xi * pr.unit
             )
         return out
 
     def x_of(vals: dict[str, float]) -> Array:
+        xk = vals.get("K_t_Nm_per_A", base_value(params[i_k])) / base_value(params[i_k])
         x = []
-        for pr in params:
+        for pr, wk in zip(params, with_k, strict=True):
             v = vals.get(pr.name, base_value(pr))
             xi = v / base_value(pr) if pr.kind == "factor" else (v - base_value(pr)) / pr.unit
+            if wk:
+                xi /= xk
             x.append(float(np.clip(xi, pr.lo + 1e-6, pr.hi - 1e-6)))
         return np.array(x)
 
+    def value_jacobian(x: Array) -> Array:
+        """d values / d x (the delta method carries the covariance to the values)."""
+        D = np.zeros((len(x), len(x)))
+        for i, (pr, wk) in enumerate(zip(params, with_k, strict=True)):
+            if pr.kind != "factor":
+                D[i, i] = pr.unit
+                continue
+            D[i, i] = base_value(pr) * (x[i_k] if wk else 1.0)
+            if wk:
+                D[i, i_k] = base_value(pr) * x[i]
+        return D
+
     n_fit = [max(2, int(len(lg.u) * (1.0 - HOLDOUT_SHARE))) for lg in logs]
 
+    records = [(lg.dt, lg.u, float(lg.theta[0])) for lg in logs]
+
     def simulate(xs: Sequence[Array], whole: bool = False) -> list[tuple[Array, Array]]:
-        """Angle and current of every log for every parameter vector: [(theta, i) per log]."""
+        """Angle and current of every log for every parameter vector: [(theta, i) per log];
+        a batch split over the worker processes, if any."""
         plist = [_with_values(base, values_of(x)) for x in xs]
-        out = []
-        for lg, nf in zip(logs, n_fit, strict=True):
-            nn = len(lg.u) if whole else nf
-            th0 = []
-            for pp in plist:
-                lh = pp.spring.theta_LH_deg
-                th0.append(lh if abs(lg.theta[0] - lh) <= q else float(lg.theta[0]))
-            res = BatchPlant(plist, lg.dt).run(
-                lg.u[:nn], np.array(th0), np.array([pp.load.m_L_Nm for pp in plist])
-            )
-            out.append((res.theta_deg, res.current_A))
-        return out
+        lengths = [len(lg.u) if whole else nf for lg, nf in zip(logs, n_fit, strict=True)]
+        if pool is None or len(plist) < 2:
+            return _simulate_batch(plist, records, lengths, q)
+        k = -(-len(plist) // jobs)
+        chunks = [plist[i : i + k] for i in range(0, len(plist), k)]
+        m = len(chunks)
+        parts = list(pool.map(_simulate_batch, chunks, [records] * m, [lengths] * m, [q] * m))
+        return [
+            (np.vstack([p[n][0] for p in parts]), np.vstack([p[n][1] for p in parts]))
+            for n in range(len(logs))
+        ]
 
     def residuals(sims: list[tuple[Array, Array]], j: int) -> Array:
         parts = []
@@ -390,13 +464,12 @@ def fit(
     for i, pr in enumerate(params):
         if col[i] <= 1e-9 * max(float(col.max()), 1e-300):
             raise not_identifiable(pr.name, "the logs' residual does not depend on it")
-    cov = np.linalg.pinv(Jm.T @ Jm) * s2
-    sd_x = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    corr = cov / np.outer(np.where(sd_x > 0, sd_x, 1.0), np.where(sd_x > 0, sd_x, 1.0))
+    D = value_jacobian(x)
+    cov = D @ np.linalg.pinv(Jm.T @ Jm) @ D.T * s2
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    corr = cov / np.outer(np.where(sd > 0, sd, 1.0), np.where(sd > 0, sd, 1.0))
     values = values_of(x)
-    std = {}
-    for pr, sdi in zip(params, sd_x, strict=True):
-        std[pr.name] = float(sdi * (base_value(pr) if pr.kind == "factor" else pr.unit))
+    std = {pr.name: float(sdi) for pr, sdi in zip(params, sd, strict=True)}
     fitted = _with_values(base, values)
 
     # ---- residuals on the fitted and the held-out parts -----------------------------------

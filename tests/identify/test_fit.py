@@ -10,6 +10,7 @@ import pytest
 
 from etcgen.cli import main
 from etcgen.config import load_params
+from etcgen.identify import plan as plan_module
 from etcgen.identify.logs import write_log
 from etcgen.identify.plan import build_plan
 from etcgen.identify.sim import simulate
@@ -32,30 +33,32 @@ def _true_throttle():
 
 
 def test_identify_fits_a_small_log_and_writes_a_file_every_command_accepts(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     q = _true_throttle()
+    monkeypatch.setattr(plan_module, "RAMP_V_PER_S", 0.3)  # a shorter plan: a small log
     plan = build_plan(P, sample_s=5e-3)
     sim = simulate(q, plan.u_volt, 5e-3, q.spring.theta_LH_deg)
     th = 0.11 * np.round(sim.theta_deg[0] / 0.11)
     log = tmp_path / "bench.csv"
     write_log(log, plan.t_s, plan.u_volt, th)
     out = tmp_path / "my.toml"
-    assert main(["identify", str(log), "--out", str(out), "--quiet", "--max-evaluations", "4"]) == 0
+    assert main(["identify", str(log), "--out", str(out), "--quiet", "--max-evaluations", "8"]) == 0
     text = capsys.readouterr().out
     assert "J, M_C and the spring torques are known only in proportion to it" in text
     ident = load_params(out)
     raw = out.read_text()
     assert "K_t_Nm_per_A = " in raw and "# [I] identified +- " in raw
-    # R_a is right (BASE's), so the angle alone identifies the motor and the torques: after a
-    # few evaluations each is nearer the truth than BASE is
+    # R_a is right (BASE's), so the angle alone identifies the motor and the torques; BASE is
+    # 4-9 % off each
     for sec, name in (
         ("motor", "K_t_Nm_per_A"),
+        ("motor", "J_kg_m2"),
         ("friction", "M_C_Nm"),
         ("spring", "above_preload_Nm"),
     ):
-        true, base = getattr(getattr(q, sec), name), getattr(getattr(P, sec), name)
-        assert abs(getattr(getattr(ident, sec), name) - true) < 0.5 * abs(base - true), name
+        true = getattr(getattr(q, sec), name)
+        assert getattr(getattr(ident, sec), name) == pytest.approx(true, rel=0.02), name
     assert ident.motor.K_v_V_s_per_rad == ident.motor.K_t_Nm_per_A
     assert ident.motor.L_a_H == P.motor.L_a_H  # datasheet values stay BASE's
     assert tomllib.loads(raw)["design"] == P.to_dict()["design"]
