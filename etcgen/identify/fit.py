@@ -54,6 +54,9 @@ QS_WINDOW_S = 0.04
 #: Distance from limp-home and the stops below which a sample does not count as sliding on a
 #: spring segment [deg].
 QS_MARGIN_DEG = 1.0
+#: How far from BASE's limp-home a rest without voltage counts as a rest at limp-home [deg]:
+#: twice the assembly tolerance of theta_LH.
+LH_SEARCH_DEG = 0.5
 #: Least standard deviation of a current residual [A]: so that the current, read far finer
 #: than the angle, does not drown the angle residual (the fit would trade the angle for the
 #: armature lag between samples).
@@ -205,7 +208,24 @@ def quasi_static_guess(logs: Sequence[BenchLog], base: ThrottleParams) -> dict[s
         ref = getattr(base.spring if "preload" in key or "slope" in key else base.friction, key)
         if not val > 0.0:  # a slope the ramps cannot resolve: keep BASE's
             guess[key] = ref
+    lh = _limp_home_guess(logs, base)
+    if lh is not None:
+        guess["theta_LH_deg"] = lh
     return guess
+
+
+def _limp_home_guess(logs: Sequence[BenchLog], base: ThrottleParams) -> float | None:
+    """theta_LH from the plate at rest without voltage near BASE's limp-home: the spring's
+    torque jumps by the two preloads across the band, so the plate rests inside it (eq. 7);
+    the mean reading over such rests (from above and from below) is within half a quantum."""
+    vals = []
+    for log in logs:
+        v = _smooth_speed(log)
+        near = np.abs(log.theta - base.spring.theta_LH_deg) < LH_SEARCH_DEG
+        rest = (np.abs(v) < 0.5) & (log.u == 0.0) & near
+        if rest.any():
+            vals.append(log.theta[rest])
+    return float(np.mean(np.concatenate(vals))) if vals else None
 
 
 def _emf_guess(logs: Sequence[BenchLog], base: ThrottleParams, r_a: float) -> float | None:
@@ -404,11 +424,12 @@ def _fit(
         raise not_identifiable("R_a_ohm", "no sample at rest with a current above 0.1 A")
     if r_guess is not None:  # the torques of the balance scale with 1/R_a
         scale = base.motor.R_a_ohm / r_guess
-        guess = {k: v * scale for k, v in guess.items()}
+        guess = {k: v * scale if k != "theta_LH_deg" else v for k, v in guess.items()}
         guess["R_a_ohm"] = r_guess
         k_guess = _emf_guess(logs, base, r_guess)
         if k_guess is not None and k_guess > 0.0:  # the torques of the balance scale with K_t
-            guess = {k: v * k_guess / base.motor.K_t_Nm_per_A for k, v in guess.items()}
+            kk = k_guess / base.motor.K_t_Nm_per_A
+            guess = {k: v * kk if k != "theta_LH_deg" else v for k, v in guess.items()}
             guess["R_a_ohm"] = r_guess
             guess["K_t_Nm_per_A"] = k_guess
     x_base = x_of({})

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +19,8 @@ _ASSIGN = re.compile(r"^(\s*)(\w+)(\s*=\s*)([^#\s][^#]*?)(\s*)(#.*)?$")
 
 NO_CURRENT_NOTE = (
     "no current column: R_a is BASE's, and J, M_C and the spring torques are known only in "
-    "proportion to it (the angle sees J R_a / (K_t K_v)); log i_a_A to identify R_a"
+    "proportion to it (the angle sees the motor through K_t / (R_a J) and K_t K_v / (R_a J)); "
+    "log i_a_A to identify R_a"
 )
 
 
@@ -52,7 +54,7 @@ def parameter_file(base_text: str, res: FitResult, sources: list[str]) -> str:
         "# on the CT model), with their standard errors from the Jacobian; the rest is BASE's.",
     ]
     if not res.has_current:
-        head.append(f"# Note: {NO_CURRENT_NOTE}.")
+        head += ["# Note: " + line for line in textwrap.wrap(NO_CURRENT_NOTE + ".", 92)]
     return "\n".join(head + out) + "\n"
 
 
