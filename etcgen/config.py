@@ -118,6 +118,7 @@ class Prefilter:
     rest_snap: bool = _flag()
     far_side_snap: bool = _flag()
     stop_inset_deg: float = _num(0.0, 1.0, "deg")
+    rest_samples: int = _num(0, 1000, "samples, 0: off")
 
 
 @dataclass(frozen=True)

@@ -61,6 +61,9 @@ def step_sources(art: ControllerArtifact, p: ThrottleParams) -> dict[str, str]:
         "snap_deg": pf.snap_deg,
         "snap_omega": pf.snap_omega,
         "far_side_snap": pf.far_side,
+        "rest_samples": p.prefilter.rest_samples,
+        "rest_tol": p.design.tracking_error_deg,
+        "half_quantum": 0.5 * p.sensor.quantum_deg,
         "r_min": pf.r_min_deg,  # the travel less prefilter.stop_inset_deg
         "r_max": pf.r_max_deg,
         "sensor_min": p.sensor.min_deg,

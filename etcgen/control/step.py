@@ -7,12 +7,20 @@ One sample, in this order (the C API contract of the estimation issue):
    prefilter keeps its state, and the safe voltage is the law's previous voltage (plus the
    load offset), which holds the plate near where it is; the UKF still predicts with it.
 2. prefilter r_f with ref (clamped to the travel less ``prefilter.stop_inset_deg``, paper Sec. V);
-3. UKF measurement update with theta_meas (gating inside the filter);
+3. UKF measurement update with theta_meas (gating inside the filter); then the rest detector
+   (``prefilter.rest_samples`` > 0): a reading unchanged for that many samples means the plate
+   rests, and the estimate is anchored there (omega^ := 0, theta^ within half a quantum of the
+   reading), since a plate at rest moves the prediction of a model that differs from the plant
+   (a weaker motor, more friction) while the reading cannot;
 4. the estimate is clamped to the law's input box (``meta["input_box_si"]``) so that a
    momentarily wild estimate is never a bad input to the law; then the prefilter's far-side
    snap with the clamped angle (r_f := r where r lies between the plate and r_f) and its rest
    snap with the clamped speed (r_f := r near r at rest, :mod:`etcgen.control.prefilter`);
-5. law on xbar = [omega^, theta^, m_f^, u_prev, r_f] with u_prev the law's own previous voltage;
+5. at rest within the tracking origin of r (|r - theta_meas| <= design.tracking_error_deg,
+   r_f = r) du = 0 with status 0, the quiet steady state of X^I, whatever the estimated
+   presliding state (one quantum cannot observe it), and the applied voltage (the load offset
+   of 7. included) is held; otherwise
+   law on xbar = [omega^, theta^, m_f^, u_prev, r_f] with u_prev the law's own previous voltage;
    if it answers OUTSIDE with r_f farther than ``governor_deg`` from theta^, the law once more
    with the reference governed to that distance (:mod:`etcgen.control.governor`);
 6. fallback (:func:`etcgen.control.fallback.fallback_voltage`) when the law still answers OUTSIDE;
@@ -77,6 +85,9 @@ class ControlStep:
         self.u_law = 0.0  # the law's own previous voltage (u_prev of xbar)
         self.u_total = 0.0  # the previous applied voltage
         self.xbar = np.zeros(5)
+        self.rest_n = params.prefilter.rest_samples  # the rest detector (0: off)
+        self.rest_meas = 0.0  # the reading it counts [deg]
+        self.rest_count = 0  # samples that reading has stayed unchanged (capped at rest_n)
 
     def init(self, theta_meas_deg: float) -> None:
         """r_f = theta_meas, u_prev = 0, the filter at rest with P0 (an invalid theta_meas:
@@ -87,6 +98,7 @@ class ControlStep:
         self.prefilter.reset(theta_meas_deg)
         self.u_law = self.u_total = 0.0
         self.xbar = np.zeros(5)  # as etc_init: the offset limit reads xbar[0] on bad input
+        self.rest_meas, self.rest_count = float(np.float32(theta_meas_deg)), 0
 
     def _valid(self, x: float) -> bool:
         s = self.p.sensor
@@ -117,12 +129,18 @@ class ControlStep:
             return StepResult(u, BAD_INPUT, self.xbar.copy(), False)
         r_f = self.prefilter.step(ref_deg)
         accepted = self.ukf.update(theta_meas_deg).accepted
+        at_rest = self._rest(theta_meas_deg)
         x = np.clip(self.ukf.x_si[:3], self.lo[:3], self.hi[:3])
         self.prefilter.far_side_snap(ref_deg, float(x[1]))
         r_f = self.prefilter.snap(ref_deg, float(x[0]))
         self.xbar = np.array([x[0], x[1], x[2], self.u_law, r_f])
-        du, status = self.law(self.xbar)
+        r = self.prefilter.clamp(ref_deg)
         governed = False
+        hold = at_rest and r_f == r and abs(r - theta_meas_deg) <= self.p.design.tracking_error_deg
+        if hold:
+            du, status = 0.0, 0  # the quiet steady state
+        else:
+            du, status = self.law(self.xbar)
         if status < 0:
             du, status, governed = self._governed(x[1], r_f)
         if status >= 0:
@@ -132,8 +150,26 @@ class ControlStep:
             u_law = fallback_voltage(self.p, x[0], x[1], r_f, self.u_law)
         # the law's voltage stays within the limits by construction; the fallback's too
         self.u_law = min(max(u_law, -self.p.limits.u_max_V), self.p.limits.u_max_V)
-        u = self._apply(self._with_offset(self.u_law))
+        # the quiet steady state holds the applied voltage, the load offset included
+        u = self._apply(self.u_total if hold else self._with_offset(self.u_law))
         return StepResult(u, status, self.xbar.copy(), accepted, governed)
+
+    def _rest(self, theta_meas_deg: float) -> bool:
+        """The rest detector (step 3, module doc): whether the plate rests; if so the estimate
+        is anchored at the reading."""
+        if self.rest_n <= 0:
+            return False
+        meas = float(np.float32(theta_meas_deg))  # the C step compares its float argument
+        if meas == self.rest_meas:
+            self.rest_count = min(self.rest_count + 1, self.rest_n)
+        else:
+            self.rest_meas, self.rest_count = meas, 0
+        if self.rest_count < self.rest_n:
+            return False
+        h = 0.5 * self.p.sensor.quantum_deg
+        self.ukf.z[0] = 0.0  # omega and theta are in SI in the filter's state too
+        self.ukf.z[1] = min(max(float(self.ukf.z[1]), theta_meas_deg - h), theta_meas_deg + h)
+        return True
 
     def _governed(self, theta: float, r_f: float) -> tuple[float, int, bool]:
         """(du, status, governed) of the law at the governed reference (OUTSIDE if none)."""

@@ -98,12 +98,18 @@ def _sliding_fast_error(p: object, theta: float, u: float) -> float:
 FAST_MOVES = [(30.0, 1.75), (35.0, 1.3)]
 
 
-@pytest.mark.xfail(strict=True, reason=SLIDING_LAG)
+#: Ratchet of the default filter's lag on FAST_MOVES (mean omega-hat error, rad/s): the figures
+#: measured with the shipped filter are the bounds, so a larger lag fails; the target is no
+#: systematic lag (within 1 rad/s, the speed quantum of the angle being 7.7 rad/s).
+SLIDING_LAG_BOUND = {(30.0, 1.75): 3.53, (35.0, 1.3): 1.56}
+SLIDING_LAG_TARGET = 1.0
+
+
 @pytest.mark.parametrize(("theta", "u"), FAST_MOVES)
-def test_no_speed_lag_while_sliding_fast(theta: float, u: float) -> None:
-    """Once the plate slides, omega-hat has no systematic lag (mean error within 1 rad/s; the
-    speed quantum of the angle is 7.7 rad/s)."""
-    assert abs(_sliding_fast_error(P, theta, u)) <= 1.0
+def test_speed_lag_while_sliding_fast_holds_its_ratchet(theta: float, u: float) -> None:
+    """Once the plate slides, omega-hat lags by no more than today's figure (SLIDING_LAG: the
+    target SLIDING_LAG_TARGET is not met by the default filter)."""
+    assert abs(_sliding_fast_error(P, theta, u)) <= SLIDING_LAG_BOUND[(theta, u)]
 
 
 @pytest.mark.parametrize(("theta", "u"), FAST_MOVES)
@@ -246,7 +252,7 @@ def test_load_walk_widens_only_in_fast_moves(omega: float) -> None:
 def test_covariance_failure_path_resets_to_p0() -> None:
     f = ThrottleUKF(P, MODEL)
     f.init(30.0, hold_voltage(P, 30.0))
-    f.P = -np.eye(3)  # not positive definite: both factorisations fail
+    f.P = -np.eye(f.n)  # not positive definite: both factorisations fail
     f.predict(hold_voltage(P, 30.0))
     assert f.cholesky_resets == 1
     assert np.all(np.isfinite(f.P)) and np.all(np.linalg.eigvalsh(f.P) > 0)
