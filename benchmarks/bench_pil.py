@@ -8,11 +8,11 @@ parameters): the PIL firmware (QEMU mps2-an386, -icount shift=0: SysTick counts 
 instructions) runs
 
 * the scenarios (closed loop on the CT plant): etc_step instructions, median and worst;
-* the adversarial states (near facets, level N, outside the covered set, the deepest sub-cell of
-  every index leaf, box corners, NaN / inf / out of range) through etc_law and through etc_step
+* the adversarial states (near facets, level N, outside the covered set, the centres of the
+  index's worst leaves, box corners, NaN / inf / out of range) through etc_law and through etc_step
   (context set to the state), and bad sensor / reference inputs through etc_step;
-* per-operation costs fitted on those calls (``etcgen.law.cost``) and the static bound
-  of etc_law priced with them (exact box depth; early exits certified over sub-cells);
+* per-operation costs fitted on those calls (``etcgen.law.cost``) and the static bound of a
+  complete etc_law search priced with them (``law.cost.static_bound``);
 * an exact trace cross-check (one instruction per block) of the heaviest etc_law calls;
 * flash / RAM of the image and the controller objects, worst stack depth of etc_step;
 

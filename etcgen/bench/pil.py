@@ -720,9 +720,11 @@ def budget_bound(t: Any, models: list[Any], budget: int, calls: int) -> dict[str
     units = work_costs(t)
     ops = ("nodes", "candidates", "coords", "box_pass", "rows")
 
+    priced = ops if units.sets == 0 else ("sets", *ops)  # sets inside the budget's units
+
     def bound(costs: Any) -> tuple[int, int, float, Any]:  # (instructions, per call, ratio, costs)
-        ratio = max(getattr(costs, op) / max(getattr(units, op), 1) for op in ops)
-        per_call = costs.fixed + costs.sets * len(t.index.sets)
+        ratio = max(getattr(costs, op) / max(getattr(units, op), 1) for op in priced)
+        per_call = costs.fixed + (costs.sets * len(t.index.sets) if units.sets == 0 else 0)
         return calls * per_call + int(np.ceil(ratio * budget)), per_call, ratio, costs
 
     total, per_call, ratio, costs = min((bound(c) for c in models), key=lambda b: b[0])

@@ -172,7 +172,10 @@ def check_text(result: dict[str, Any]) -> str:
         for name, b in (v.get("parts") or {}).items():
             lines.append(f"    {name}: {b} bytes")
     for name, b in (r.get("static_bounds") or {}).items():
-        lines.append(f"  static worst case {name}: {b} instructions = {r['ms'][name]:.3f} ms")
+        ok = "ok" if r["ms"][name] <= BUDGET_S * 1e3 else "OVER BUDGET, not in the verdict"
+        lines.append(
+            f"  static worst case {name}: {b} instructions = {r['ms'][name]:.3f} ms ({ok})"
+        )
     t = r["time"]
     if t["status"] == "not measured":
         lines.append("  time: not measured (worst instruction count of etc_step)")

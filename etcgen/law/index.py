@@ -480,10 +480,11 @@ class LawCosts:
 #: adversarial etc_law calls of the PIL firmware: Debian arm-none-eabi-gcc 12.2 -Os, QEMU 7.2
 #: mps2-an386 -icount shift=0); the tree is grown against them, they price the static bound of
 #: the manifest and are the work units of the budget (``firmware.law_work_budget``) that the
-#: emitted C counts. The fixed part (not a work unit) is raised above the fit so that the costs
-#: bound every measured call.
+#: emitted C counts. A node is priced at 20 (its loads, compare and branch), the rest fitted by
+#: non-negative least squares; the fixed part (not a work unit) is raised above the fit so that
+#: the costs bound every measured call.
 DEFAULT_COSTS = LawCosts(
-    fixed=427, sets=0, nodes=20, candidates=32, coords=10, box_pass=61, rows=79
+    fixed=520, sets=59, nodes=20, candidates=30, coords=11, box_pass=64, rows=78
 )
 
 

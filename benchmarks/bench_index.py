@@ -1,0 +1,117 @@
+"""The law's point-location structures side by side on the DEFAULT controller.
+
+Run:  python benchmarks/bench_index.py [--controller FILE] [--states N] [--results]
+
+For the shipped structure (one tree shared by every set, lists ended by covers,
+``etcgen.law.index.shared_tree``) and for per-set k-d trees over the polytopes' boxes (one
+tree per set, a descent per set searched, ``etcgen.law.index.build_index``), both priced at
+the measured per-operation costs (``etcgen.law.index.DEFAULT_COSTS``) with the rows' exits
+certified over each leaf cell:
+
+* the static bound of one complete etc_law search (no work budget) and its worst leaf;
+* index flash (list entries, leaf starts, nodes) and the law's table bytes;
+* for the shipped structure, complete searches of N states (uniform in every level, near
+  facets inside and outside, outside the covered set) priced by the bit-exact model: median,
+  99th percentile and maximum, and the share the work budget of the parameter file truncates.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import results  # benchmarks/results.py: --results writes docs/results.md
+
+from etcgen.codegen.law_c import index_tables, law_layout
+from etcgen.config import load_params
+from etcgen.law.cost import DEFAULT_COSTS, leaf_cells, static_bound
+from etcgen.law.index import (
+    LawIndex,
+    build_index,
+    cell_work,
+    projection_boxes,
+    set_work,
+    tree_depths,
+)
+from etcgen.law.model import LawModel, c_budget
+from etcgen.law.tables import LawTables, build_tables, poly_rows, quantizer
+from etcgen.law.vectors import facet_states, outside_states, uniform_states
+from etcgen.synthesis.artifact import load
+from etcgen.synthesis.controller import cache_path, cached_synthesis
+
+
+def per_set_bound(t: LawTables, coarse: LawIndex) -> tuple[int, int]:
+    """(instructions, list entries) of per-set trees: per set the worst leaf (descent + list),
+    summed over the sets (a call can search all of them)."""
+    pr = poly_rows(t)
+    total = DEFAULT_COSTS.fixed
+    entries = 0
+    for s, g in enumerate(coarse.sets):
+        cells, depth = leaf_cells(g), tree_depths(g)
+        worst = 0
+        for leaf in range(g.n_leaves):
+            items = g.leaf_items[g.leaf_start[leaf] : g.leaf_start[leaf + 1]]
+            items = items + (t.regions if s == 0 else 0)
+            w = DEFAULT_COSTS.sets + DEFAULT_COSTS.nodes * int(depth[leaf])
+            if items.size:
+                w += set_work(pr, cell_work(pr, items, cells[leaf]), cells[leaf], DEFAULT_COSTS)
+            worst = max(worst, w)
+        total += worst
+        entries += int(g.leaf_items.size)
+    return total, entries
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--controller", default=None)
+    ap.add_argument("--states", type=int, default=2000, help="states per kind")
+    args = ap.parse_args()
+    p = load_params()
+    art = load(args.controller) if args.controller else None
+    if art is None:
+        path = cache_path(p)
+        art = load(path) if path.exists() else cached_synthesis(p)[0]
+    t = build_tables(art)
+    rng = np.random.default_rng(5)
+    polys = ([art.region(k) for k in range(art.n_regions)], art.xi_pieces())
+    rows = (np.diff(t.store.reg_first), np.diff(t.store.xi_first))
+    boxes = (projection_boxes(polys[0]), projection_boxes(polys[1]))
+    coarse = build_index(quantizer(art), *boxes, *rows, art.arrays["region_level"], polys)
+    sb = static_bound(t)
+    ix = t.index.stats()
+    ib = sum(x.bytes for x in index_tables(t))
+    total = sum(x.bytes for x in law_layout(t))
+    cb, ce = per_set_bound(t, coarse)
+    print("structure                          static bound  entries  index bytes  law bytes")
+    print(
+        f"shared tree, lists ended by covers {sb['instructions']:>12}  {ix['entries']:>7}"
+        f"  {ib:>11}  {total:>9}"
+    )
+    print(f"per-set k-d trees (box splits)     {cb:>12}  {ce:>7}  {'-':>11}  {'-':>9}")
+    print(
+        f"shipped tree: {ix['leaves']} leaves, depth {ix['max_depth']}; worst leaf's lists "
+        f"per set {ix['static_bound']['worst_leaf_candidates']}"
+    )
+    n = args.states
+    U = uniform_states(art, max(1, n // max(1, art.n_regions)) + 1, rng)
+    kinds = {
+        "uniform": np.vstack(list(U.values())),
+        "facet_in": facet_states(art, n, rng, -1.0),
+        "facet_out": facet_states(art, n, rng, 1.0),
+        "outside": outside_states(art, n, rng),
+    }
+    budget = c_budget(p.firmware.law_work_budget)
+    full = LawModel(t)
+    cut = LawModel(t, budget=budget)
+    print(f"complete searches priced (instructions); work budget {budget} units:")
+    for name, X in kinds.items():
+        ins = DEFAULT_COSTS.price(full.search(X).counts)
+        tr = cut.search(X).truncated
+        print(
+            f"  {name:<10} n {X.shape[0]:>6}  median {np.median(ins):>8.0f}  p99 "
+            f"{np.percentile(ins, 99):>8.0f}  max {ins.max():>7}  truncated {tr.mean():.2%}"
+        )
+
+
+if __name__ == "__main__":
+    results.run(main)
