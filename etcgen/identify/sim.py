@@ -6,14 +6,17 @@ parameter sets side by side through the same model (``etcgen.model.ct.CTModel``,
 
 * inside a mode the state z = [x, u, m_L, 1] is propagated exactly by the mode's matrix
   exponential over one sub-step, for every member of the batch in one vectorised product;
-* a member whose guards become positive during a sub-step is handed to its own
-  ``ThrottlePlant``, which locates the switching event (Brent's method on the exact solution),
-  snaps the state onto the boundary and selects the next mode exactly as the plant does;
-* at each sample the held input changes; a member whose guards are positive for the new input
-  (a plate pinned at a stop that the new voltage pulls off, say) re-selects its mode the same way.
+* a member whose guards become positive during a sub-step has the switching event located by
+  bisection on the exact solution (precomputed exponentials of h/2^j), its state snapped onto
+  the boundary by its ``ThrottlePlant`` and the next mode selected by the model's boundary rules
+  (``CTModel.select_mode``), with the plant's rule for a switch that repeats at once;
+* at each sample the held input changes; a member whose guards are positive for the new input,
+  or whose plate is pinned at a stop, re-selects its mode, as the plant's step does.
 
-So the located switching events and the boundary rules are the plant's own; only the event-free
-sub-steps, which are most of a log, are batched.
+So the modes, the boundary rules and the stop handling are the plant's own (the tests hold the
+two to 1e-6 deg through both stops and limp-home); the batch only shares the products. The
+exponentials are numpy products rather than scipy.linalg.expm, whose LAPACK calls cost ~10 ms
+each on a machine whose BLAS threads contend (about 20 us here).
 """
 
 from __future__ import annotations
