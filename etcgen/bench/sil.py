@@ -436,6 +436,9 @@ def run_robust(
     if jobs > 1 and len(todo) > 1:
         from concurrent.futures import ProcessPoolExecutor
 
+        if src is not None:  # build the host library once, before the workers load it
+            CStep(src, params.design.m_f_scale)
+
         with ProcessPoolExecutor(min(jobs, len(todo))) as ex:
             for part in ex.map(_robust_job, work):
                 rows += part

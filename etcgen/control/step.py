@@ -62,6 +62,7 @@ class StepResult:
     xbar: Array  # the law's input (after the clamp); unchanged on BAD_INPUT
     accepted: bool  # the UKF accepted the measurement
     governed: bool = False  # the law answered for the governed reference
+    held: bool = False  # the quiet steady state held the applied voltage (step 5)
 
 
 class ControlStep:
@@ -152,7 +153,7 @@ class ControlStep:
         self.u_law = min(max(u_law, -self.p.limits.u_max_V), self.p.limits.u_max_V)
         # the quiet steady state holds the applied voltage, the load offset included
         u = self._apply(self.u_total if hold else self._with_offset(self.u_law))
-        return StepResult(u, status, self.xbar.copy(), accepted, governed)
+        return StepResult(u, status, self.xbar.copy(), accepted, governed, hold)
 
     def _rest(self, theta_meas_deg: float) -> bool:
         """The rest detector (step 3, module doc): whether the plate rests; if so the estimate

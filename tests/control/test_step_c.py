@@ -100,7 +100,11 @@ def _replay(
     for k in range(len(rec.r)):
         u_before = py.u_total
         res = py.step(float(meas[k]), float(rec.r[k]))
-        limited = py.ukf.n == 4 and _check_offset_limit(py, res.xbar, res.u_volt, u_before, p)
+        limited = (
+            py.ukf.n == 4
+            and not res.held  # the quiet steady state holds the applied voltage instead
+            and _check_offset_limit(py, res.xbar, res.u_volt, u_before, p)
+        )
         u_c = c.step(float(meas[k]), float(rec.r[k]))
         branch_differs = (
             py.law.region != c.region  # type: ignore[attr-defined]
