@@ -1,4 +1,4 @@
-"""Fault cases of the SIL bench (issue 6, item 6): what the controller meets in a car besides a
+"""Fault cases of the SIL bench: what the controller meets in a car besides a
 nominal plant. Each case is a base scenario plus one fault; ``run_faults`` runs every case with
 every controller and measures, next to the usual step metrics, what the fault is about:
 

@@ -1,4 +1,4 @@
-"""Step-response metrics on the true plant angle (SIL issue, item 4)."""
+"""Step-response metrics on the true plant angle."""
 
 from __future__ import annotations
 
@@ -85,7 +85,7 @@ def step_metrics(rec: Record) -> list[StepMetrics]:
 
 @dataclass(frozen=True)
 class StepLimits:
-    """The SIL issue's bounds on one step (nominal plant, the paper's prefilter): settling
+    """The paper's bounds on one step (nominal plant, the paper's prefilter): settling
     within 55 ms for steps up to 2 deg and 75 ms above, overshoot 0.1 deg, steady-state error
     0.155 deg (0.1 deg of the tracking origin + half a quantum), u peak-to-peak 10 mV."""
 

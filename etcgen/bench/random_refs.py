@@ -1,4 +1,4 @@
-"""Seeded random reference sequences (SIL issue, item 8): steps of 0.1-15 deg from random starts
+"""Seeded random reference sequences: steps of 0.1-15 deg from random starts
 across the travel, both sides of the LH band, near the stops, and steps taken while the plate
 still moves (a short dwell before the next step; such a dwell is not judged as a step)."""
 

@@ -1,4 +1,4 @@
-"""The SIL bench (SIL issue): the paper's experiments in closed loop for the time-optimal
+"""The SIL bench: the paper's experiments in closed loop for the time-optimal
 controller (the generated etc_step, host build over cffi) and the PID + feedforward baseline,
 with per-step metrics, ramp tracking, limits and the levels / fallbacks the law used.
 

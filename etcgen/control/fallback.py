@@ -1,4 +1,4 @@
-"""Fallback law for states outside the covered set of the time-optimal law (estimation issue).
+"""Fallback law for states outside the covered set of the time-optimal law.
 
 A current-limited move toward the reference along a braking curve, in three lines:
 

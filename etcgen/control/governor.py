@@ -1,4 +1,4 @@
-"""Reference governor of the control step: references beyond the covered set (SIL issue).
+"""Reference governor of the control step: references beyond the covered set.
 
 The cost-to-go sets reach N samples ahead, so a reference farther than the largest step the
 sets cover (about 6 deg from rest for the default throttle) leaves the law without an answer

@@ -1,6 +1,6 @@
 """The full 5 ms control step in Python: the reference the generated ``etc_step`` must equal.
 
-One sample, in this order (the C API contract of the estimation issue):
+One sample, in this order (the C API contract of ``etc_step``):
 
 1. bad input: theta_meas or ref non-finite or outside ``[sensor.min_deg, sensor.max_deg]`` ->
    ``BAD_INPUT``. The measurement update is skipped (the estimate keeps its prediction), the
