@@ -21,7 +21,7 @@ from etcgen.config import ConfigError, ThrottleParams, params_from_dict
 
 #: Load-torque steps of the named scenarios: +-LOAD_SHARE M_C (sign drawn) from a fixed instant.
 LOAD_SHARE = 0.2
-#: The robustness bound on every scenario run: settling (Sec. II-A demand 1), overshoot
+#: The robustness bound on every scenario run: settling (Sec. II-A demand 1), overshoot (demand 2).
 ROBUST_SETTLE_MS, ROBUST_OVERSHOOT_DEG = 100.0, 0.2
 
 
