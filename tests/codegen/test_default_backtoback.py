@@ -12,7 +12,7 @@ from etcgen.synthesis.artifact import ControllerArtifact
 
 from .conftest import Emitted, _emitted, assert_refines_reference
 
-LEVEL_DIFF_SHARE = 0.001  # on uniform in-set states (issue 4)
+LEVEL_DIFF_SHARE = 0.001  # on uniform in-set states
 #: Uniform in-set states whose search the default work budget (firmware.law_work_budget) stops
 #: before it finds their level: they go to the governor or the fallback. Measured: 0.18 %.
 BUDGET_LOSS_SHARE = 0.005

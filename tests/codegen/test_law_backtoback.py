@@ -1,4 +1,4 @@
-"""Back-to-back checks of the generated C law (issue 4): C against the bit-exact model, the
+"""Back-to-back checks of the generated C law: C against the bit-exact model, the
 index against a full scan, C against the float reference law (levels, feasibility of every du),
 a closed loop on the DT model, a corrupted table, and a sanitizer build."""
 

@@ -120,7 +120,7 @@ def test_cortex_m4_build(law: Emitted, tmp_path: Path) -> None:
     assert text > law.manifest["table_bytes"] and data + bss <= 16  # tables const, one int32
 
 
-#: cppcheck's checks on the emitted sources (issue 4: no warnings); --error-exitcode makes any
+#: cppcheck's checks on the emitted sources (no warning is accepted); --error-exitcode makes any
 #: finding fail the run.
 CPPCHECK = [
     "cppcheck",

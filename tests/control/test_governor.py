@@ -35,7 +35,7 @@ def test_governor_distance_is_covered_from_rest_by_the_fixed_point_law(
 ) -> None:
     """Resting states up to e_gov from r (0.1 deg grid, an r grid other than the one e_gov was
     computed on, both directions) are in the covered set of the generated law's model."""
-    assert e_gov >= 2.0  # the issue: every step <= 2 deg from rest lies within level N
+    assert e_gov >= 2.0  # every step <= 2 deg from rest lies within level N
     aug = AugmentedSystem(P)
     law = LawModel(build_tables(default_artifact), budget=c_budget(P.firmware.law_work_budget))
     t = P.travel

@@ -1,4 +1,4 @@
-"""Reference prefilter and fallback law (estimation issue, Python reference part)."""
+"""Reference prefilter and fallback law (the Python reference)."""
 
 from __future__ import annotations
 

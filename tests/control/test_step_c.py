@@ -5,7 +5,7 @@ Replay: theta_meas and r are recorded from closed-loop runs of the Python step o
 (quantised sensor) and fed open loop to both, so that the discontinuous law cannot make two
 closed loops drift apart. Steps where the two take a different branch of a discontinuity (the
 law's region or status, or the DT dynamics of a UKF sigma point) are counted as events; the
-estimates then re-converge within ``SETTLE_STEPS``. Everywhere else the issue's tolerances hold.
+estimates then re-converge within ``SETTLE_STEPS``. Everywhere else the tolerances below hold.
 """
 
 from __future__ import annotations

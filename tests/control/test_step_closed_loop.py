@@ -16,7 +16,7 @@ from etcgen.synthesis.artifact import ControllerArtifact
 
 #: The shipped parameters (the default artifact is synthesised from their synthesis sections).
 P = load_params()
-BAND_DEG = 0.155  # the accuracy band of the issue (1.4 quanta)
+BAND_DEG = 0.155  # the accuracy band: 0.1 deg of the tracking origin + half a quantum
 
 
 class Recorder:

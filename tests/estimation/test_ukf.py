@@ -1,4 +1,4 @@
-"""UKF on the CT plant with the quantised angle (estimation issue, Python reference part)."""
+"""UKF on the CT plant with the quantised angle (the Python reference)."""
 
 from __future__ import annotations
 
@@ -70,7 +70,7 @@ def test_speed_estimate_during_a_2deg_move(theta: float, sign: float) -> None:
     assert not any(rec["rejected"])
 
 
-#: A known behaviour of the default filter (ukf.slide_omega_rad_s = 0; see the issue-6 notes).
+#: A known behaviour of the default filter (ukf.slide_omega_rad_s = 0).
 SLIDING_LAG = (
     "UKF: m_f's process noise spreads the sigma points of a sliding mean across M_C; those below "
     "it fall into breakaway cells (switch at T/(2n), presliding damping until then), ~30 rad/s "

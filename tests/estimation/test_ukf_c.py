@@ -1,4 +1,4 @@
-"""The generated C UKF against the Python reference on replayed sequences (estimation issue)."""
+"""The generated C UKF against the Python reference on replayed sequences."""
 
 from __future__ import annotations
 

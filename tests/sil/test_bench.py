@@ -32,7 +32,7 @@ from etcgen.model.scenarios import LEAD_S, SCENARIOS, select
 P = load_params()
 
 
-def test_scenarios_follow_the_issue_table() -> None:
+def test_scenarios_follow_the_paper_table() -> None:
     assert len(select("all")) == 6
     sq = SCENARIOS["square2_below_lh"].reference(P.T)
     lead = round(LEAD_S / P.T)
@@ -160,7 +160,7 @@ def test_cached_sources_follow_the_templates_the_emitter_reads(tmp_path: Path) -
 
 
 def test_throttle_draws_stay_in_the_spread_and_return_to_limp_home() -> None:
-    """Seeded draws: every factor within its range of the spread (the issue's figures, written
+    """Seeded draws: every factor within its range of the spread (the spread's figures, written
     here independently), both preloads above the drawn M_C (the spring returns the plate to
     LH), the constant load within +-0.8 mN m; the same generator state, the same throttle."""
     box = {

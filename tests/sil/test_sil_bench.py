@@ -50,9 +50,9 @@ def _check_settling(res: RunResult) -> None:
     assert res.levels.get(-1, 0) == 0, (res.scenario, "fallback used")
 
 
-def test_step_limits_are_the_issues_bounds() -> None:
+def test_step_limits_are_the_papers_bounds() -> None:
     """The shared criteria (metrics.STEP_LIMITS, also used by benchmarks/bench_random.py)
-    against the issue's numbers, on both sides of each bound."""
+    against the paper's numbers (Sec. II-A), on both sides of each bound."""
     ok = StepMetrics(0.0, 2.0, 0.055, 0.1, 0.155, 0.010)
     assert STEP_LIMITS.violations(ok) == []
     assert STEP_LIMITS.violations(dataclasses.replace(ok, step_deg=2.01, settling_s=0.075)) == []
@@ -62,7 +62,7 @@ def test_step_limits_are_the_issues_bounds() -> None:
     assert STEP_LIMITS.violations(bad) == ["settling", "overshoot", "ss_error", "u_p2p"]
 
 
-#: The known gaps of the default law (issue 3): a step can stop up to 0.155 deg short (the
+#: The known gaps of the default law: a step can stop up to 0.155 deg short (the
 #: tracking origin admits |r - theta| < 0.1 deg, plus the quantisation of the estimate), and
 #: with the voltage held the presliding friction lets the plate creep before a late correction
 #: brings it into the 0.1 deg settling band (random reference 3 at 0.15 s: 95 ms). The
@@ -141,7 +141,7 @@ def beyond(default_artifact: ControllerArtifact, params: ThrottleParams) -> list
 
 
 def test_beyond_paper_references_settle_within_the_bounds(beyond: list[RunResult]) -> None:
-    """References no issue names (model.scenarios, BEYOND_PAPER: 50 deg steps, stop to stop,
+    """References beyond the paper's (model.scenarios, BEYOND_PAPER: 50 deg steps, stop to stop,
     0.1-0.2 deg steps through LH, single quanta): every step settles before its dwell ends,
     within the accuracy bound and 0.2 deg of overshoot, and the current stays within 2 A."""
     assert [r.scenario for r in beyond] == list(BEYOND_PAPER)
@@ -159,7 +159,7 @@ def test_beyond_paper_references_settle_within_the_bounds(beyond: list[RunResult
 @pytest.mark.xfail(
     strict=True,
     reason="the DT speed limit holds at the sampling instants only: on 50 deg steps the "
-    "estimate's lag and the armature delay carry the plate to 151 rad/s (issue 6 notes)",
+    "estimate's lag and the armature delay carry the plate past 150 rad/s",
 )
 def test_beyond_paper_references_keep_the_speed_limit(beyond: list[RunResult]) -> None:
     for res in beyond:
@@ -201,7 +201,7 @@ def robust(default_artifact: ControllerArtifact, params: ThrottleParams) -> dict
 
 
 def test_robustness_three_plants_limits(robust: dict) -> None:
-    """Both controllers within the issue's 40 % bound on current and speed excess."""
+    """Both controllers within a 40 % bound on current and speed excess."""
     for name in ("optimal", "pid"):
         w = robust["worst"][name]
         assert w["current_excess"] <= 0.4 and w["speed_excess"] <= 0.4, (name, w)

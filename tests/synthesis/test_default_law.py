@@ -29,7 +29,7 @@ def test_default_law_is_the_configured_one(default_artifact: ControllerArtifact)
     assert m["levels_reached"] == p.design.levels  # not a shrunken problem
     per = m["regions_per_level"]
     assert all(0 < n <= p.design.level_cap for n in per[1:])
-    assert m["regions"] <= 8000  # the 512 kB plain int16 estimate
+    assert m["regions"] <= 8000  # about 512 kB of plain int16 rows
 
 
 def test_invariance_exact_on_10000_states(v: Verifier) -> None:
