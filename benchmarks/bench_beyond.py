@@ -1,4 +1,4 @@
-"""SIL benchmark on references the paper and the issues do not name (etcgen/model/scenarios.py,
+"""SIL benchmark on references the paper does not name (etcgen/model/scenarios.py,
 ``BEYOND_PAPER``): 50-degree steps, 25/50-degree steps, a stop-to-stop move, 0.1-0.2 degree
 steps through limp-home and single-quantum steps, on the nominal plant, both controllers.
 

@@ -1,5 +1,5 @@
-"""Why the time-optimal controller falls back on the seeded random references (SIL issue, item 8:
-"no fallback with the prefilter on").
+"""Why the time-optimal controller falls back on the seeded random references (the aim:
+no fallback with the prefilter on).
 
 Runs the generated etc_step (C, over cffi) on the random references (etcgen.bench.random_refs) and,
 for every sample that ends in the fallback (ETC_OUTSIDE), asks the bit-exact fixed-point law

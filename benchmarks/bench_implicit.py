@@ -1,4 +1,4 @@
-"""Would an implicit law beat the explicit tables? (issue 3, the size / optimality trade-off)
+"""Would an implicit law beat the explicit tables? (the size / optimality trade-off)
 
 The shipped law stores, per level z, the kept one-step sets H (over (xbar, du)) and searches
 them online. An implicit law would store only the kept TARGETS of each level, the projections

@@ -1,4 +1,4 @@
-"""Benchmark of the generated C law on the DEFAULT controller (issue 4 must-shows).
+"""Benchmark of the generated C law on the DEFAULT controller: size, speed, bit-exactness.
 
 Run:  python benchmarks/bench_law.py [--controller FILE] [--numeric fixed|float] [--states N]
                                      [--no-reference]

@@ -1,5 +1,5 @@
-"""Can the law's tables shrink by merging regions? (synthesis issue: "reduce regions (merging,
-dropping covered ones, fewer switches)").
+"""Can the law's tables shrink by merging regions, dropping covered ones or
+keeping fewer switches?
 
 Two regions H_a, H_b of one level can be replaced by one exactly when their union is convex: the
 envelope of the pair (the rows of each that hold on the other) then equals the union

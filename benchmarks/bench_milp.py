@@ -1,4 +1,4 @@
-"""Benchmark of the independent MILP check (issue 3): the two formulations on the same states.
+"""Benchmark of the independent MILP check: the two formulations on the same states.
 
 Run:  python benchmarks/bench_milp.py [--controller FILE] [--per-level N] [--time-limit S]
                                       [--levels Z ...] [--seed K]

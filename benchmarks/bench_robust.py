@@ -7,7 +7,7 @@ judged on every step by every demand of Sec. II-A (etcgen.bench.metrics.DEMANDS:
 100 ms, true |i_a| 2 A, |omega_m| 150 rad/s). On each throttle: seeded random references
 (0.2-12 deg steps held 0.4 s; --random-steps per throttle) and the named scenarios
 (2-degree squares and stairs, 15-degree stairs, with a +-20 % M_C load step). CI runs three
-throttles at the spread's edges in tests/sil/test_sil_bench.py; the issue's figure is N = 50.
+throttles at the spread's edges in tests/sil/test_sil_bench.py; the figure of record is N = 50.
 
 Run:  python benchmarks/bench_robust.py [--draws 50] [--seed 0] [--random-steps 120] [--jobs 2]
                                         [--json FILE] [--config F]
