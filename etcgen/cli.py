@@ -226,36 +226,12 @@ def _executor(args: argparse.Namespace) -> Any:
     return ProcessPoolExecutor(args.jobs), False
 
 
-def _synth_summary(art: Any, path: Path, reused: bool) -> dict[str, Any]:
-    m = art.meta
-    out = {
-        "controller": str(path),
-        "reused": reused,
-        "param_hash": m["param_hash"],
-        "artifact_sha256": art.digest(),
-        "levels_reached": m["levels_reached"],
-        "regions_per_level": m["regions_per_level"],
-        "regions": m["regions"],
-        "distinct_hyperplanes": m["distinct_hyperplanes"],
-        "row_refs": m["row_refs"],
-        "xi_pieces": m["xi_pieces"],
-        "dynamics_used": m["dynamics_used"],
-    }
-    log = path.with_suffix(".log.json")
-    if log.exists():
-        L = json.loads(log.read_text())
-        out["seconds"] = L["seconds"]
-        out["lps"] = L["lps"]
-        out["polytopes_per_level"] = [int(s["kept"]) for s in L["levels"]]
-        out["sampled_loss_per_level"] = [s["capped_loss"] for s in L["levels"]]
-    return out
-
-
 def cmd_synth(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     import shutil
 
     from etcgen.synthesis.controller import cached_synthesis
     from etcgen.synthesis.progress import Progress
+    from etcgen.synthesis.summary import format_synthesis, synthesis_summary
 
     if args.levels is not None:
         p = p.replace("design", levels=args.levels)
@@ -265,7 +241,7 @@ def cmd_synth(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
         art, path, reused = cached_synthesis(
             p, args.cache, executor, Progress(not (args.quiet or args.json)), args.force
         )
-    out = _synth_summary(art, path, reused)
+    out = synthesis_summary(art, path, reused)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(path, args.out)
@@ -275,20 +251,8 @@ def cmd_synth(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
 
         out["plots"] = [str(f) for f in plot_levels(art, Path(args.plot))]
     if not args.json:
-        print(_format_synth(out))
+        print(format_synthesis(out))
     return out
-
-
-def _format_synth(out: dict[str, Any]) -> str:
-    lines = [
-        f"controller {out['controller']} ({'cached' if out['reused'] else 'synthesised'})",
-        f"  levels reached {out['levels_reached']}, regions per level (0 = X^I) "
-        f"{out['regions_per_level']}, {out['regions']} regions in all",
-        f"  distinct hyperplanes {out['distinct_hyperplanes']} (paper: 9221 regions, 14 624)",
-    ]
-    if "seconds" in out:
-        lines.append(f"  {out['seconds']['total']:.1f} s, {out['lps']} LPs")
-    return "\n".join(lines)
 
 
 def cmd_emit(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
@@ -381,29 +345,8 @@ def _artifact(args: argparse.Namespace, p: ThrottleParams) -> Any:
     return art
 
 
-#: The parameter sections that describe the simulated plant (``--plant-config``).
-PLANT_SECTIONS = ("motor", "friction", "spring")
-
-
-def plant_note(p: ThrottleParams, plant: ThrottleParams | None) -> str | None:
-    """A note for a simulated plant off the design with the estimator's nominal tuning: without
-    the m_L state the time-optimal controller keeps far fewer robust runs in bound."""
-    if plant is None or p.ukf.load_state:
-        return None
-    d, q = p.to_dict(), plant.to_dict()
-    off = [f"[{s}]" for s in PLANT_SECTIONS if d[s] != q[s]]
-    if not off:
-        return None
-    return (
-        f"note: the simulated plant differs from the design in {', '.join(off)} and the "
-        "estimator has no load state (ukf.load_state = false, the nominal-plant tuning); "
-        "for a plant off the design set ukf.load_state = true (the README's guide and "
-        "benchmarks/bench_robust.py --as-configured give the figures)"
-    )
-
-
 def cmd_sil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
-    from etcgen.bench.sil import bench_table, run_bench
+    from etcgen.bench.sil import bench_table, plant_note, run_bench
     from etcgen.model.scenarios import select
 
     try:
@@ -472,7 +415,13 @@ def cmd_report(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
 
 
 def cmd_pil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
-    from etcgen.bench.pil import AdversarialSizes, run_pil, tools_available, worst_case_report
+    from etcgen.bench.pil import (
+        AdversarialSizes,
+        pil_text,
+        run_pil,
+        tools_available,
+        worst_case_report,
+    )
     from etcgen.bench.sil import sources_for
     from etcgen.model.scenarios import select
 
@@ -500,41 +449,9 @@ def cmd_pil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     ins_file.parent.mkdir(parents=True, exist_ok=True)
     ins_file.write_text(json.dumps(out, indent=1) + "\n")
     if not args.json:
-        print(_pil_text(out))
+        print(pil_text(out))
         print(f"wrote {ins_file} (etcgen check --instructions {ins_file})")
     return out
-
-
-def _pil_text(out: dict[str, Any]) -> str:
-    lines = []
-    for r in out["runs"]:
-        settle = max((s["settling_s"] for s in r["steps"]), default=0.0)
-        lines.append(
-            f"{r['scenario']:<18} {r['controller']:<4} worst settling {1e3 * settle:5.1f} ms, "
-            f"instructions per step median {r['instructions_median']:.0f}, "
-            f"worst {r['instructions_worst']}"
-        )
-    if "worst_of" in out:
-        adv = out["adversarial"]
-        w = out["worst_of"]
-        lines.append(
-            f"etc_step worst: scenarios {w['scenario_worst']}, adversarial {w['adversarial_worst']}"
-            f", static bound {w['static_bound']} (etc_law {out['static_bound']['etc_law']}); "
-            f"adversarial etc_law median {adv['etc_law']['all']['median']:.0f}, worst "
-            f"{adv['etc_law']['all']['worst']}"
-        )
-        size, st = out["size"], out["stack"]
-        lines.append(
-            f"image flash {size['image']['flash']} B, RAM {size['image']['ram']} B; controller "
-            f"flash {size['controller']['flash']} B, RAM {size['controller']['ram']} B; stack of "
-            f"etc_step {st['bytes']} B ({'ok' if st['fits'] else 'OVER or unbounded'})"
-        )
-        for mcu, v in out["at_mcu"].items():
-            ok = "ok" if v["fits"] else "OVER BUDGET"
-            lines.append(
-                f"  {mcu}: {out['worst_instructions']} instructions = {v['ms']:.3f} ms ({ok})"
-            )
-    return "\n".join(lines)
 
 
 def cmd_check(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:

@@ -517,3 +517,23 @@ def robust_table(rob: dict[str, Any]) -> str:
                 cells.append(f"{ok:>4}/{tot:<4} {lc:>3}  {ws:>4.0f}/{wo:.3f}")
             lines.append(f"{label:<14}" + "".join(f" {cell:>38}" for cell in cells))
     return "\n".join(lines)
+
+
+#: The parameter sections that describe the simulated plant (``etcgen sil --plant-config``).
+PLANT_SECTIONS = ("motor", "friction", "spring")
+
+
+def plant_note(p: ThrottleParams, plant: ThrottleParams | None) -> str | None:
+    """A note for a simulated plant off the design with an estimator that has no load state:
+    without the m_L state the time-optimal controller keeps far fewer robust runs in bound."""
+    if plant is None or p.ukf.load_state:
+        return None
+    d, q = p.to_dict(), plant.to_dict()
+    off = [f"[{s}]" for s in PLANT_SECTIONS if d[s] != q[s]]
+    if not off:
+        return None
+    return (
+        f"note: the simulated plant differs from the design in {', '.join(off)} and the "
+        "estimator has no load state (ukf.load_state = false); for a plant off the design "
+        "keep the shipped ukf.load_state = true"
+    )

@@ -23,10 +23,13 @@ def _contracts() -> list[dict[str, object]]:
     return list(conf["tool"]["importlinter"]["contracts"])
 
 
-def _layers() -> list[list[str]]:
-    """The pipeline contract's layers, top first; siblings of one layer in one list."""
-    (pipeline,) = [c for c in _contracts() if c["type"] == "layers"]
-    return [[m.strip() for m in str(layer).split("|")] for layer in pipeline["layers"]]
+def _layer_contracts() -> dict[str, list[list[str]]]:
+    """Every layers contract by name: its layers, top first; siblings of one layer in one list."""
+    return {
+        str(c["name"]): [[m.strip() for m in str(layer).split("|")] for layer in c["layers"]]
+        for c in _contracts()
+        if c["type"] == "layers"
+    }
 
 
 def _module_file(pkg_root: Path, module: str) -> Path:
@@ -52,9 +55,10 @@ def test_the_tree_keeps_every_contract() -> None:
     assert f"{len(_contracts())} kept, 0 broken" in res.stdout
 
 
-def test_every_upward_arrow_is_reported(tmp_path: Path) -> None:
+@pytest.mark.parametrize("contract", list(_layer_contracts()))
+def test_every_upward_arrow_is_reported(tmp_path: Path, contract: str) -> None:
     shutil.copytree(ROOT / "etcgen", tmp_path / "etcgen", ignore=shutil.ignore_patterns("*.pyc"))
-    layers = _layers()
+    layers = _layer_contracts()[contract]
     planted: list[tuple[str, str]] = []
     for hi, upper in enumerate(layers):
         for lower in layers[hi + 1 :]:
@@ -68,7 +72,9 @@ def test_every_upward_arrow_is_reported(tmp_path: Path) -> None:
     assert not missing, (missing, res.stdout[-2000:])
 
 
-@pytest.mark.parametrize("siblings", [s for s in _layers() if len(s) > 1], ids=str)
+@pytest.mark.parametrize(
+    "siblings", [s for ls in _layer_contracts().values() for s in ls if len(s) > 1], ids=str
+)
 def test_siblings_of_one_layer_are_independent(tmp_path: Path, siblings: list[str]) -> None:
     shutil.copytree(ROOT / "etcgen", tmp_path / "etcgen", ignore=shutil.ignore_patterns("*.pyc"))
     a, b = siblings[:2]
