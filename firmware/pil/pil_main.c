@@ -4,11 +4,11 @@
  *   cmd 0x01 init  payload: float theta_meas_deg
  *   cmd 0x02 step  payload: float theta_meas_deg, float ref_deg
  *   cmd 0x03 init and cmd 0x04 step: the same for the time-optimal etc_step (built with
- *            -DETC_PIL_TOM and the emitted controller sources)
- *   cmd 0x05 law   payload: float xbar[5]: etc_law alone on xbar (-DETC_PIL_TOM)
+ *            -DETC_PIL_OPTIMAL and the emitted controller sources)
+ *   cmd 0x05 law   payload: float xbar[5]: etc_law alone on xbar (-DETC_PIL_OPTIMAL)
  *   cmd 0x06 state step payload: float z[3] (UKF estimate, internal units), u_law, r_f,
  *            theta_meas_deg, ref_deg: etc_init, the context set to these, then one etc_step
- *            (only the etc_step is timed; -DETC_PIL_TOM)
+ *            (only the etc_step is timed; -DETC_PIL_OPTIMAL)
  * Response : 0x5A, len, cmd, payload[len - 1], checksum
  *   step payload: float u_volt, int32 status, uint32 systick ticks spent in the step
  *   (law: du_volt, status, ticks of the etc_law call)
@@ -21,7 +21,7 @@
 
 #include "etc_pid.h"
 #include "etc_ukf.h"
-#ifdef ETC_PIL_TOM
+#ifdef ETC_PIL_OPTIMAL
 #include "etc_controller.h"
 #endif
 
@@ -38,7 +38,7 @@
 extern const etc_pid_params_t etc_pil_pid_params;
 static etc_pid_state_t pid;
 static etc_ukf_t ukf;
-#ifdef ETC_PIL_TOM
+#ifdef ETC_PIL_OPTIMAL
 static etc_ctx_t optimal;
 #endif
 
@@ -118,7 +118,7 @@ static void do_step(const uint8_t *payload, uint8_t cmd) {
         u = etc_pid_step(&etc_pil_pid_params, &pid, theta, ref);
         etc_ukf_predict(&ukf, u);
     } else {
-#ifdef ETC_PIL_TOM
+#ifdef ETC_PIL_OPTIMAL
         status = etc_step(&optimal, theta, ref, &u);
 #else
         status = 0;
@@ -128,7 +128,7 @@ static void do_step(const uint8_t *payload, uint8_t cmd) {
     send_result(cmd, u, status, ticks);
 }
 
-#ifdef ETC_PIL_TOM
+#ifdef ETC_PIL_OPTIMAL
 static void do_law(const uint8_t *payload) {
     float x[ETC_NXBAR], du = 0.0f;
     int32_t j, status;
@@ -204,7 +204,7 @@ int main(void) {
             send(0x01u, buf + 1, 4u);
         } else if (buf[0] == 0x02u && len == 9) {
             do_step(buf + 1, 0x02u);
-#ifdef ETC_PIL_TOM
+#ifdef ETC_PIL_OPTIMAL
         } else if (buf[0] == 0x03u && len == 5) {
             etc_init(&optimal, get_f32(buf + 1));
             send(0x03u, buf + 1, 4u);

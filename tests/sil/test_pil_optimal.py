@@ -38,7 +38,7 @@ def src(default_artifact: ControllerArtifact, params: ThrottleParams) -> Path:
 def session(
     params: ThrottleParams, src: Path, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[PilSession]:
-    elf = build_firmware(params, tmp_path_factory.mktemp("pil_tom"), src)
+    elf = build_firmware(params, tmp_path_factory.mktemp("pil_optimal"), src)
     with PilSession(elf) as s:
         yield s
 

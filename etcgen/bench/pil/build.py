@@ -53,7 +53,7 @@ def build_firmware(p: ThrottleParams, out_dir: Path, controller_dir: Path | None
     sources += [PID_DIR / "etc_pid.c", PIL_DIR / "startup.c", PIL_DIR / "pil_main.c"]
     cc = ["arm-none-eabi-gcc", *ARM_FLAGS, *C_FLAGS, *AUX_FLAGS, f"-I{out_dir}", f"-I{PID_DIR}"]
     if controller_dir is not None:
-        cc.append("-DETC_PIL_TOM")
+        cc.append("-DETC_PIL_OPTIMAL")
     objs = []
     for src in sources:
         obj = out_dir / f"{src.stem}.o"

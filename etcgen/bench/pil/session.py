@@ -96,7 +96,7 @@ class PilSession:
         if cmd != 0x01:
             raise ConnectionError(f"PIL: init answered with command {cmd:#x}")
 
-    def init_tom(self, theta_meas_deg: float) -> None:
+    def init_optimal(self, theta_meas_deg: float) -> None:
         cmd, _ = self.request(0x03, struct.pack("<f", theta_meas_deg))
         if cmd != 0x03:
             raise ConnectionError(f"PIL: etc_init answered with command {cmd:#x}")
@@ -152,7 +152,7 @@ class PilOptimalController:
         self.status: list[int] = []
 
     def init(self, theta_meas_deg: float) -> None:
-        self.session.init_tom(theta_meas_deg)
+        self.session.init_optimal(theta_meas_deg)
 
     def step(self, theta_meas_deg: float, ref_deg: float) -> float:
         u, status, ins = self.session.step(theta_meas_deg, ref_deg, optimal=True)
