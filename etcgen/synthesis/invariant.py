@@ -19,6 +19,8 @@ instead and certifies it exactly:
    ``max_new`` one-step sets that control the most sampled states of T^0 \\ X_k are
    projected (sampling only ranks; every piece is exact), and pieces covered by the others
    are removed, which keeps the union small (default model: tens of pieces, not thousands).
+   If the certificate (3.) fails, growth is redone into targets shrunk by a small margin
+   (``GROWTH_TARGET_MARGINS``), which the representation tolerances cannot undo.
 3. H_i^0 (eq. 31) = {(i, H_i(X^j))} for the candidate dynamics (cells meeting T^0) and the
    pieces X^j, and the certificate X^I ⊆ ∪ proj H_i^0 (eqs. 30, 33) by exact LP-based
    covering (:func:`etcgen.geometry.covers`), never by sampling. Successors are required in
@@ -43,7 +45,7 @@ from etcgen.geometry import (
 )
 from etcgen.geometry.tolerances import REDUNDANCY_TOL
 from etcgen.model.ct import spring_line
-from etcgen.synthesis.augmented import NXB, AugmentedSystem
+from etcgen.synthesis.augmented import I_R, NXB, AugmentedSystem
 
 Array = NDArray[np.float64]
 Feedback = tuple[Array, float]  # du = K . xbar + k
@@ -81,6 +83,14 @@ CONTROL_MARGIN_FRACTION = 0.25
 ZERO_BONUS = 1e3
 #: Pieces with a Chebyshev radius at or below this are dropped from unions (internal units).
 MIN_PIECE_RADIUS = 1e-5
+#: Growth margins tried in turn until the certificate holds (internal distance units): growth
+#: steers into the pieces of X shrunk by the margin (every normalised row that involves more
+#: than r), so that a grown state keeps a successor that deep inside its target. With 0 a
+#: grown piece can reach states that need du at its limit and land on the target's boundary,
+#: where the redundancy and projection tolerances (1e-7 per row) and ``remove_covered`` (up to
+#: slivers) leave uncovered slivers of ~1e-6 and the exact certificate fails; 0 comes first
+#: because it gives the largest X^I.
+GROWTH_TARGET_MARGINS: tuple[float, ...] = (0.0, 1e-4)
 
 
 @dataclass
@@ -231,19 +241,37 @@ def one_step_sets(
     return out
 
 
-def grow(
-    aug: AugmentedSystem, indices: list[int], X: PolytopeUnion, max_new: int, seed: int = 0
-) -> PolytopeUnion:
-    """X ∪ (T^0 ∩ proj H_i(X^j)) for at most ``max_new`` one-step sets H_i(X^j) (eq. 28).
+def shrunk(piece: Polytope, margin: float) -> Polytope:
+    """``piece`` with every normalised row that involves more than r moved inward by
+    ``margin`` (r+ = r for every dynamics, so its bounds need no margin)."""
+    P = piece.normalized()
+    only_r = np.abs(np.delete(P.A, I_R, axis=1)).max(axis=1) == 0.0
+    return Polytope(P.A, P.b - np.where(only_r, 0.0, margin))
 
-    Any such union is again control invariant. The H_i(X^j) are chosen greedily by how many
+
+def grow(
+    aug: AugmentedSystem,
+    indices: list[int],
+    X: PolytopeUnion,
+    max_new: int,
+    seed: int = 0,
+    margin: float = 0.0,
+) -> PolytopeUnion:
+    """X ∪ (T^0 ∩ proj H_i(X^j ⊖ margin)) for at most ``max_new`` one-step sets (eq. 28),
+    the targets X^j shrunk by ``margin`` (see GROWTH_TARGET_MARGINS).
+
+    Any such union is again control invariant. The H_i are chosen greedily by how many
     sampled states of T^0 \\ X they control into X (samples only rank; the pieces are exact),
     which keeps the union small; pieces covered by the others are then removed.
     """
     rng = np.random.default_rng(seed)
     pts = sample_tracking_origin(aug, GROWTH_SAMPLES, rng)
     pts = pts[~X.contains_points(pts)]
-    H = one_step_sets(aug, indices, X)
+    if margin > 0.0:
+        X_in = PolytopeUnion([q for q in (shrunk(x, margin) for x in X) if not q.is_empty()], NXB)
+    else:
+        X_in = X
+    H = one_step_sets(aug, indices, X_in)
     hits = np.array([np.less_equal(*h.interval(pts)) for _, h in H]).reshape(len(H), -1)
     new: list[Polytope] = []
     left = np.ones(pts.shape[0], dtype=bool)
@@ -305,20 +333,28 @@ def invariant_set(
     gains: tuple[float, ...] = SEED_GAINS,
     max_new: int = GROWTH_MAX_NEW,
     merge: bool = True,
+    margins: tuple[float, ...] = GROWTH_TARGET_MARGINS,
 ) -> InvariantSet:
-    """X^I ⊆ T^0 with its H_i^0 and an exact invariance certificate (eqs. 26-33)."""
+    """X^I ⊆ T^0 with its H_i^0 and an exact invariance certificate (eqs. 26-33): grown with
+    each of ``margins`` in turn until the certificate holds (the last attempt is returned
+    uncertified if none does)."""
     t0, lp0 = time.perf_counter(), lp_count()
     seed_pieces = seeds(aug, gains)
-    X = remove_covered(seed_pieces, MIN_PIECE_RADIUS)
     cand = candidate_indices(aug)
-    sizes = {}
-    for step in range(growth_steps):
-        X = grow(aug, cand, X, max_new, seed=step)
-        sizes[f"pieces_after_growth_{step + 1}"] = float(len(X))
-    if merge:
-        X = merge_convex_pairs(X, MIN_PIECE_RADIUS)  # envelopes of pairs with convex union
-    H0 = one_step_sets(aug, cand, X)
-    used = certificate(aug, X, H0)
+    attempts = 0
+    for margin in margins:
+        attempts += 1
+        X = remove_covered(seed_pieces, MIN_PIECE_RADIUS)
+        sizes = {}
+        for step in range(growth_steps):
+            X = grow(aug, cand, X, max_new, seed=step, margin=margin)
+            sizes[f"pieces_after_growth_{step + 1}"] = float(len(X))
+        if merge:
+            X = merge_convex_pairs(X, MIN_PIECE_RADIUS)  # envelopes of pairs with convex union
+        H0 = one_step_sets(aug, cand, X)
+        used = certificate(aug, X, H0)
+        if used is not None:
+            break
     stats = {
         "seconds": time.perf_counter() - t0,
         "lps": float(lp_count() - lp0),
@@ -326,6 +362,8 @@ def invariant_set(
         "H0": float(len(H0)),
         "seeds": float(len(seed_pieces)),
         "candidates": float(len(cand)),
+        "growth_attempts": float(attempts),
+        "growth_target_margin": margin,
         **sizes,
     }
     stats["H0_certificate"] = float(len(used or []))
