@@ -25,7 +25,8 @@ SYNTH_JOBS = 2
 SLOW_FIXTURES = frozenset({"default_artifact", "states"})
 #: Tests (node-id prefixes) that take more than about ten seconds of CPU on their own: a
 #: synthesis on a process pool or a dask cluster, the CLI's full runs, the DT-vs-CT validation
-#: classes, MISRA and fuzzing campaigns, a second model build for the determinism check.
+#: classes, MISRA and fuzzing campaigns, a second model or kit build for a determinism check,
+#: the identification of a log.
 SLOW_TESTS = (
     "tests/synthesis/test_artifact.py::test_same_artifact_on_a_dask_cluster",
     "tests/synthesis/test_artifact.py::test_same_artifact_on_a_process_pool",
@@ -36,6 +37,8 @@ SLOW_TESTS = (
     "tests/kit/test_misra.py::",
     "tests/kit/test_fuzz.py::",
     "tests/codegen/test_model_c.py::test_generation_is_deterministic",
+    "tests/kit/test_backtoback_kit.py::test_emit_with_tests_is_deterministic_and_traceable",
+    "tests/identify/test_fit.py::test_identify_fits_a_small_log_and_writes_a_file_every_command_accepts",
 )
 
 

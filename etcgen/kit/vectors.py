@@ -153,8 +153,9 @@ def law_vectors(art: ControllerArtifact, tables: LawTables, work_budget: int = 0
 def budget_vectors(tables: LawTables, law: LawVectors) -> BudgetVectors:
     """etc_law_budgeted vectors: the law vectors with the most work, each at the budgets
     BUDGET_SHARES of their median work (searches stopped before, inside and after the level
-    they find), and at one unit less than the descent of the set after their first one needs
-    (a search stopped between two sets): every branch of the budget code."""
+    they find), and at one unit less than the set after their first one needs
+    (a search stopped between two sets: only the first set pays the tree's descent, the
+    second needs its set overhead): every branch of the budget code."""
     good = law.level != BAD_INPUT
     X = law.X[good].astype(np.float64)
     model = LawModel(tables)
@@ -167,7 +168,7 @@ def budget_vectors(tables: LawTables, law: LawVectors) -> BudgetVectors:
     first_end = ends[two, np.argmax(searched[two], axis=1)]
     median = float(np.median(work))
     groups = [(X, np.full(X.shape[0], max(1, int(s * median)))) for s in BUDGET_SHARES]
-    groups.append((X[two], first_end + model.costs.need_set - 1))
+    groups.append((X[two], first_end + model.costs.sets - 1))
     out: list[tuple[NDArray[Any], ...]] = []
     for Xg, budgets in groups:
         for b in np.unique(budgets):

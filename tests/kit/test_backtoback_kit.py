@@ -131,10 +131,10 @@ def test_emit_with_tests_is_deterministic_and_traceable(
 
 
 def test_emit_without_tests_removes_stale_kit(
-    small_artifact: ControllerArtifact, tmp_path: Path
+    small_artifact: ControllerArtifact, kit: Path, tmp_path: Path
 ) -> None:
     d = tmp_path / "d"
-    emit(small_artifact, d, tests=True)
+    shutil.copytree(kit, d)  # an emitted directory with its kit
     assert (d / "tests" / "etc_vectors.c").exists()
     (d / "misra_report.md").write_text("findings of the earlier sources\n")
     m = emit(small_artifact, d)

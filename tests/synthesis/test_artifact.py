@@ -12,21 +12,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from etcgen.config import ThrottleParams, load_params
 from etcgen.synthesis.artifact import ArtifactError, ControllerArtifact, load, save, to_bytes
 from etcgen.synthesis.augmented import AugmentedSystem
 from etcgen.synthesis.controller import synthesize
 from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, ReferenceLaw
 from etcgen.verification.checks import Verifier
-
-
-def small_params() -> ThrottleParams:
-    return load_params().replace("design", levels=2, level_cap=25, switch_subdivisions=1)
+from tests.conftest import small_params
 
 
 @pytest.fixture(scope="module")
-def art() -> ControllerArtifact:
-    return synthesize(small_params())[0]
+def art(small_artifact: ControllerArtifact) -> ControllerArtifact:
+    """The session's small artifact (tests/conftest.py), synthesised from small_params()."""
+    return small_artifact
 
 
 def test_file_is_deterministic_and_round_trips(art: ControllerArtifact, tmp_path: Path) -> None:
