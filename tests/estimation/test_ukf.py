@@ -73,10 +73,9 @@ def test_speed_estimate_during_a_2deg_move(theta: float, sign: float) -> None:
 #: A known behaviour of the default filter (ukf.slide_omega_rad_s = 0).
 SLIDING_LAG = (
     "UKF: m_f's process noise spreads the sigma points of a sliding mean across M_C; those below "
-    "it fall into breakaway cells (switch at T/(2n), presliding damping until then), ~30 rad/s "
-    "slower at 145 rad/s, so omega-hat lags a fast move by 3-5 rad/s. ukf.slide_omega_rad_s = 60 "
-    "removes the lag (the case below) and keeps 50 deg steps within 142 rad/s, but the lag is a "
-    "braking reserve on weaker motors: robust runs in spec 120 -> 114 of 150, so it is off"
+    "it fall into breakaway cells (switch at T/(2n), presliding damping until then), so omega-hat "
+    "lags a fast move; ukf.slide_omega_rad_s removes the lag (the case below), but the lag is a "
+    "braking reserve on weaker motors, so it is off (docs/results.md, settings not adopted)"
 )
 
 

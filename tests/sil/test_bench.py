@@ -109,9 +109,8 @@ def test_pid_baseline_on_the_2deg_square() -> None:
 
 def test_pid_keeps_the_speed_limit_on_15deg_steps() -> None:
     """The speed loop of the baseline keeps |omega_m| within the plant's limit on the 15 deg
-    stairs (without it: 198 rad/s), while the first samples still get the full design current;
-    its braking curve brings the plate in without more overshoot than the robustness bound
-    (0.2 deg; without the curve 0.310 deg)."""
+    stairs, while the first samples still get the full design current; its braking curve
+    brings the plate in without more overshoot than the robustness bound (0.2 deg)."""
     rec = run(PidController(P), SCENARIOS["stairs15"], P)
     assert rec.max_abs_omega.max() <= P.limits.omega_max_rad_s
     assert max(m.overshoot_deg for m in step_metrics(rec)) <= ROBUST_OVERSHOOT_DEG

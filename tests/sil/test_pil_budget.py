@@ -20,7 +20,7 @@ from etcgen.bench.pil import (
     worst_case_report,
 )
 from etcgen.bench.sil import sources_for
-from etcgen.codegen.mcu import BUDGET_S, profile
+from etcgen.codegen.mcu import BUDGET_S, default_profile, profile
 from etcgen.config import load_params
 from etcgen.law.cost import DEFAULT_COSTS, count_ops
 from etcgen.law.model import c_budget
@@ -97,8 +97,11 @@ def test_stack_and_size(report: dict[str, Any]) -> None:
     assert size["image"]["ram"] < 64 * 1024
 
 
-def test_worst_case_fits_the_budget_on_s32k144(report: dict[str, Any]) -> None:
-    """The larger of the measured worst and the static bound, at 112 MHz and CPI 1.25."""
-    prof = profile("nxp_s32k144")
+@pytest.mark.parametrize("part", ["default", "nxp_s32k144"])
+def test_worst_case_fits_the_budget(report: dict[str, Any], part: str) -> None:
+    """The larger of the measured worst and the static bound of etc_step, at the part's clock
+    and CPI, within the 0.4 ms cycle: on the default profile (S32K148 class) and the S32K144."""
+    prof = default_profile() if part == "default" else profile(part)
     assert prof.seconds(report["worst_instructions"]) <= BUDGET_S
-    assert report["at_mcu"]["nxp_s32k144"]["fits"]
+    assert prof.seconds(report["static_bound"]["etc_step"]) <= BUDGET_S
+    assert report["at_mcu"][prof.name]["fits"]

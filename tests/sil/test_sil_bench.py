@@ -62,15 +62,6 @@ def test_step_limits_are_the_papers_bounds() -> None:
     assert STEP_LIMITS.violations(bad) == ["settling", "overshoot", "ss_error", "u_p2p"]
 
 
-#: The known gaps of the default law: a step can stop up to 0.155 deg short (the
-#: tracking origin admits |r - theta| < 0.1 deg, plus the quantisation of the estimate), and
-#: with the voltage held the presliding friction lets the plate creep before a late correction
-#: brings it into the 0.1 deg settling band (random reference 3 at 0.15 s: 95 ms). The
-#: prefilter's rest snap removed the hops that followed the filter's tail (stairs2_above_lh:
-#: 100 -> 50 ms, 105 -> 0 mV).
-KNOWN_GAP = "default law: late settling of steps that stop short and creep"
-
-
 def test_paper_scenarios_limits_and_accuracy(
     nominal: list[RunResult], params: ThrottleParams
 ) -> None:
@@ -126,7 +117,7 @@ def test_a_reversal_while_the_plate_moves_does_not_carry_it_past_the_new_referen
 ) -> None:
     """A reference that steps back 25 ms after a step, while the plate is still on its way:
     the prefilter's far-side snap lets the law brake for the new reference at once instead of
-    following r_f past it (without the snap: 0.86, 0.28 and 0.83 deg)."""
+    following r_f past it."""
     optimal = make_controllers(["optimal"], default_artifact, params)["optimal"]
     sc = Scenario("reversal", "", start, (("hold", first, 0.025), ("hold", then, 0.3)))
     res = run_one("optimal", optimal, sc, params)
@@ -156,12 +147,9 @@ def test_beyond_paper_references_settle_within_the_bounds(beyond: list[RunResult
         assert res.max_current_A <= I_MAX_A, res.scenario
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the DT speed limit holds at the sampling instants only: on 50 deg steps the "
-    "estimate's lag and the armature delay carry the plate past 150 rad/s",
-)
 def test_beyond_paper_references_keep_the_speed_limit(beyond: list[RunResult]) -> None:
+    """The true plate within 150 rad/s between the samples too, on 50 deg and stop-to-stop
+    steps (the law's speed limit holds at the sampling instants of its model)."""
     for res in beyond:
         assert res.max_omega_rad_s <= W_MAX, (res.scenario, res.max_omega_rad_s)
 
@@ -189,10 +177,22 @@ def test_random_references_limits(random_runs: list[tuple[RunResult, RunResult]]
         assert pid.max_current_A <= I_MAX_A and pid.max_omega_rad_s <= W_MAX, pid.scenario
 
 
-@pytest.mark.xfail(strict=True, reason=KNOWN_GAP)
+#: Ratchet on the seeded random references 1-4 (27 steps): steps missing the settling or the
+#: u peak-to-peak bound with the shipped configuration (a step that stops short and creeps into
+#: the settling band late), so that a regression fails; the target is none.
+RANDOM_SETTLING_MISSES_MAX = 1
+
+
 def test_random_references_settling(random_runs: list[tuple[RunResult, RunResult]]) -> None:
+    """No fallback, and no more steps late or ringing at rest than the ratchet allows."""
+    missed = []
     for optimal, _ in random_runs:
-        _check_settling(optimal)
+        assert optimal.levels.get(-1, 0) == 0, (optimal.scenario, "fallback used")
+        for s in optimal.steps:
+            if {"settling", "u_p2p"} & set(STEP_LIMITS.violations(s)):
+                missed.append((optimal.scenario, round(s.t_step_s, 3)))
+    assert sum(len(o.steps) for o, _ in random_runs) == 27  # the ratchet's steps
+    assert len(missed) <= RANDOM_SETTLING_MISSES_MAX, missed
 
 
 @pytest.fixture(scope="module")
@@ -212,12 +212,12 @@ def test_robustness_three_plants_limits(robust: dict) -> None:
 CI_EDGES = ("R_a+", "K-", "M_C-")
 #: Seeded random reference steps per CI throttle (the benchmark runs 120 on 50 draws).
 CI_RANDOM_STEPS = 20
-#: Ratchets on the CI edges (steps meeting every demand of metrics.DEMANDS, of 3 x (20 random
-#: steps + the named scenarios' 13 steps), and limit cycles at rest): the figures measured with
-#: the shipped configuration are the bounds, so that a regression fails; the target is every
-#: step and no limit cycle.
-CI_EDGE_OK_MIN = {"optimal": 0, "pid": 0}
-CI_EDGE_LIMIT_CYCLES_MAX = {"optimal": 99, "pid": 99}
+#: Ratchets on the CI edges (steps meeting every demand of metrics.DEMANDS, of the 111 steps
+#: of 3 x (the random steps + the named scenarios), and limit cycles at rest): the figures
+#: measured with the shipped configuration are the bounds, so that a regression fails; the
+#: target is every step and no limit cycle.
+CI_EDGE_OK_MIN = {"optimal": 54, "pid": 50}
+CI_EDGE_LIMIT_CYCLES_MAX = {"optimal": 37, "pid": 37}
 
 
 @pytest.fixture(scope="module")
@@ -271,15 +271,15 @@ def test_sil_command_json(default_artifact: ControllerArtifact) -> None:
 def test_sil_notes_a_plant_off_the_design_without_the_load_state(
     default_artifact: ControllerArtifact, tmp_path: Path
 ) -> None:
-    """--plant-config off the design with the m_L state switched off: a note on stderr that
-    names the differing section and the setting; none with the shipped estimator (m_L on),
-    none for a plant file whose plant sections equal the design's."""
+    """--plant-config off the design with the nominal estimator tuning: a note on stderr that
+    names the differing section and the setting; none with the m_L state on, none for a plant
+    file whose plant sections equal the design's."""
     shipped = (resources.files("etcgen.data") / "throttle_default.toml").read_text()
-    assert "J_kg_m2 = 1.372e-6" in shipped and "load_state = true" in shipped
+    assert "J_kg_m2 = 1.372e-6" in shipped and "load_state = false" in shipped
     heavy = tmp_path / "heavy.toml"
     heavy.write_text(shipped.replace("J_kg_m2 = 1.372e-6", "J_kg_m2 = 1.5e-6"))
-    without = tmp_path / "without_m_l.toml"
-    without.write_text(shipped.replace("load_state = true", "load_state = false"))
+    with_m_l = tmp_path / "with_m_l.toml"
+    with_m_l.write_text(shipped.replace("load_state = false", "load_state = true"))
     cmd = [sys.executable, "-m", "etcgen", "sil", "--scenario", "step02_below_lh"]
     cmd += ["--controller", "optimal", "--json"]
 
@@ -288,7 +288,7 @@ def test_sil_notes_a_plant_off_the_design_without_the_load_state(
         assert json.loads(out.stdout)["results"][0]["controller"] == "optimal"
         return out.stderr
 
-    noted = stderr("--config", str(without), "--plant-config", str(heavy))
+    noted = stderr("--plant-config", str(heavy))
     assert "[motor]" in noted and "ukf.load_state = true" in noted
-    assert "ukf.load_state" not in stderr("--plant-config", str(heavy))
-    assert "ukf.load_state" not in stderr("--config", str(without), "--plant-config", str(without))
+    assert "ukf.load_state" not in stderr("--config", str(with_m_l), "--plant-config", str(heavy))
+    assert "ukf.load_state" not in stderr("--plant-config", str(with_m_l))  # same plant
