@@ -26,7 +26,7 @@ SLOW_FIXTURES = frozenset({"default_artifact", "states"})
 #: Tests (node-id prefixes) that take more than about ten seconds of CPU on their own: a
 #: synthesis on a process pool or a dask cluster, the CLI's full runs, the DT-vs-CT validation
 #: classes, MISRA and fuzzing campaigns, a second model or kit build for a determinism check,
-#: the identification of a log.
+#: the identification of a log, the hyperplane trees of the small law.
 SLOW_TESTS = (
     "tests/synthesis/test_artifact.py::test_same_artifact_on_a_dask_cluster",
     "tests/synthesis/test_artifact.py::test_same_artifact_on_a_process_pool",
@@ -39,6 +39,7 @@ SLOW_TESTS = (
     "tests/codegen/test_model_c.py::test_generation_is_deterministic",
     "tests/kit/test_backtoback_kit.py::test_emit_with_tests_is_deterministic_and_traceable",
     "tests/identify/test_fit.py::test_identify_fits_a_small_log_and_writes_a_file_every_command_accepts",
+    "tests/codegen/test_law_tree.py::",
 )
 
 

@@ -18,6 +18,7 @@ from etcgen.config import load_params
 from etcgen.kit.emit import MANIFEST, emit, footprint_text
 from etcgen.law.tables import LawTablesError
 from etcgen.synthesis.artifact import ControllerArtifact
+from tests.conftest import small_params
 
 from .conftest import Emitted
 
@@ -137,6 +138,21 @@ def test_cppcheck_finds_nothing(law: Emitted) -> None:
             pytest.fail("cppcheck missing in CI (scripts/install.sh installs it)")
         pytest.skip("cppcheck not installed (run scripts/install.sh)")
     res = subprocess.run([*CPPCHECK, str(law.dir)], capture_output=True, text=True)
+    assert res.returncode == 0 and res.stderr.strip() == "", res.stderr
+
+
+def test_cppcheck_finds_nothing_with_the_rest_detector(
+    small_artifact: ControllerArtifact, tmp_path: Path
+) -> None:
+    """The step's rest detector and quiet steady state (off in the shipped file) as well."""
+    if shutil.which("cppcheck") is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("cppcheck missing in CI (scripts/install.sh installs it)")
+        pytest.skip("cppcheck not installed (run scripts/install.sh)")
+    d = tmp_path / "rest"
+    emit(small_artifact, d, "fixed", small_params().replace("prefilter", rest_samples=4))
+    assert "hold = 1" in (d / "etc_step.c").read_text()
+    res = subprocess.run([*CPPCHECK, str(d)], capture_output=True, text=True)
     assert res.returncode == 0 and res.stderr.strip() == "", res.stderr
 
 

@@ -36,6 +36,8 @@ WEAK_PLANT = P.replace(
     K_t_Nm_per_A=0.8 * P.motor.K_t_Nm_per_A,
     K_v_V_s_per_rad=0.8 * P.motor.K_v_V_s_per_rad,
 )
+#: ... with the step's rest detector on (off in the shipped file)
+P_REST = P.replace("prefilter", rest_samples=4)
 TOL_THETA_DEG, TOL_OMEGA, TOL_U = 1e-3, 1e-2, 1e-3
 SETTLE_STEPS = 10  # 50 ms after a discontinuity event
 MAX_EVENT_SHARE = 0.02
@@ -54,6 +56,15 @@ def src_dir_load(
 ) -> Path:
     d = tmp_path_factory.mktemp("etc_step_load")
     emit(default_artifact, d, params=P_LOAD)
+    return d
+
+
+@pytest.fixture(scope="module")
+def src_dir_rest(
+    default_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    d = tmp_path_factory.mktemp("etc_step_rest")
+    emit(default_artifact, d, params=P_REST)
     return d
 
 
@@ -78,6 +89,15 @@ def test_c_step_with_the_load_state_equals_python_on_replay(
     assert seen["limited"] > 0  # ... and with the offset cut to the current limit
 
 
+def test_c_step_with_the_rest_detector_equals_python_on_replay(
+    default_artifact: ControllerArtifact, src_dir_rest: Path
+) -> None:
+    """The rest detector's anchoring and the quiet steady state (the applied voltage held),
+    compared where they act: the 2 deg stairs rest within the tracking origin."""
+    seen = _replay(default_artifact, src_dir_rest, "stairs2_above_lh", P_REST, P)
+    assert seen["held"] > 20  # compared samples in the quiet steady state
+
+
 def _replay(
     art: ControllerArtifact,
     d: Path,
@@ -87,8 +107,8 @@ def _replay(
     bad_at: tuple[int, ...] = (),
 ) -> dict[str, int]:
     """Replay a closed-loop run of the Python step on ``plant`` through both steps (a NaN
-    reading at the samples ``bad_at``); returns how many compared samples were fast moves and
-    how many had the load offset cut to the current limit."""
+    reading at the samples ``bad_at``); returns how many compared samples were fast moves, how
+    many had the load offset cut to the current limit and how many held the applied voltage."""
     rec = run(StepController(artifact_step(art, params=p)), SCENARIOS[scenario], p, plant)
     meas = rec.theta_meas.copy()
     meas[list(bad_at)] = np.nan
@@ -96,7 +116,7 @@ def _replay(
     py.init(float(meas[0]))
     c.init(float(meas[0]))
     events, since_event, worst = 0, SETTLE_STEPS + 1, np.zeros(3)
-    seen = {"fast": 0, "limited": 0}
+    seen = {"fast": 0, "limited": 0, "held": 0}
     for k in range(len(rec.r)):
         u_before = py.u_total
         res = py.step(float(meas[k]), float(rec.r[k]))
@@ -123,6 +143,7 @@ def _replay(
         assert abs(res.u_volt - u_c) <= TOL_U, (k, res.u_volt, u_c)
         seen["fast"] += abs(float(res.xbar[0])) > p.ukf.moving_omega_rad_s
         seen["limited"] += limited
+        seen["held"] += res.held
     assert events <= MAX_EVENT_SHARE * len(rec.r), events
     print(f"{scenario}: {len(rec.r)} steps, {events} events, worst dtheta/domega/du {worst}")
     return seen
