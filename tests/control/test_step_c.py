@@ -43,29 +43,25 @@ SETTLE_STEPS = 10  # 50 ms after a discontinuity event
 MAX_EVENT_SHARE = 0.02
 
 
-@pytest.fixture(scope="module")
-def src_dir(default_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("etc_step")
-    emit(default_artifact, d, params=P)
-    return d
+#: The parameter files whose generated etc_step the tests compare with the Python step.
+STEP_PARAMS = {"shipped": P, "load": P_LOAD, "rest": P_REST}
 
 
 @pytest.fixture(scope="module")
-def src_dir_load(
+def src_dirs(
     default_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory
-) -> Path:
-    d = tmp_path_factory.mktemp("etc_step_load")
-    emit(default_artifact, d, params=P_LOAD)
-    return d
+) -> dict[str, Path]:
+    """The emitted sources of each of STEP_PARAMS, emitted once per module."""
+    out = {}
+    for name, p in STEP_PARAMS.items():
+        out[name] = tmp_path_factory.mktemp(f"etc_step_{name}")
+        emit(default_artifact, out[name], params=p)
+    return out
 
 
 @pytest.fixture(scope="module")
-def src_dir_rest(
-    default_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory
-) -> Path:
-    d = tmp_path_factory.mktemp("etc_step_rest")
-    emit(default_artifact, d, params=P_REST)
-    return d
+def src_dir(src_dirs: dict[str, Path]) -> Path:
+    return src_dirs["shipped"]
 
 
 def _c_step(art: ControllerArtifact, d: Path) -> CStep:
@@ -80,21 +76,21 @@ def test_c_step_equals_python_on_replay(
 
 
 def test_c_step_with_the_load_state_equals_python_on_replay(
-    default_artifact: ControllerArtifact, src_dir_load: Path
+    default_artifact: ControllerArtifact, src_dirs: dict[str, Path]
 ) -> None:
     """The m_L state with its faster walk in fast moves, and the current limit of its offset
     (also on a bad measurement, where the law is skipped), compared where they act."""
-    seen = _replay(default_artifact, src_dir_load, "stairs15", P_LOAD, WEAK_PLANT, bad_at=(75,))
+    seen = _replay(default_artifact, src_dirs["load"], "stairs15", P_LOAD, WEAK_PLANT, bad_at=(75,))
     assert seen["fast"] > 10  # compared samples with |omega^| above ukf.moving_omega_rad_s
     assert seen["limited"] > 0  # ... and with the offset cut to the current limit
 
 
 def test_c_step_with_the_rest_detector_equals_python_on_replay(
-    default_artifact: ControllerArtifact, src_dir_rest: Path
+    default_artifact: ControllerArtifact, src_dirs: dict[str, Path]
 ) -> None:
     """The rest detector's anchoring and the quiet steady state (the applied voltage held),
     compared where they act: the 2 deg stairs rest within the tracking origin."""
-    seen = _replay(default_artifact, src_dir_rest, "stairs2_above_lh", P_REST, P)
+    seen = _replay(default_artifact, src_dirs["rest"], "stairs2_above_lh", P_REST, P)
     assert seen["held"] > 20  # compared samples in the quiet steady state
 
 
