@@ -143,7 +143,9 @@ def _smooth_speed(log: BenchLog) -> Array:
     w = max(3, round(QS_WINDOW_S / log.dt) | 1)
     k = np.arange(w) - w // 2
     kernel = k / (np.sum(k * k) * log.dt)
-    return np.convolve(log.theta, kernel[::-1], mode="same")
+    # the ends are padded with the first and last reading (a plate at rest), not with zeros
+    padded = np.pad(log.theta, w // 2, mode="edge")
+    return np.convolve(padded, kernel[::-1], mode="valid")
 
 
 def not_identifiable(name: str, why: str) -> LogError:

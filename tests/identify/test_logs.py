@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -116,4 +117,52 @@ def test_the_command_refuses_a_bad_log_and_writes_no_file(
     out = tmp_path / "my.toml"
     assert main(["identify", str(f), "--out", str(out)]) == 2
     assert "column theta_deg, row 42: empty cell" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def _angle_log(tmp_path: Path, th: np.ndarray, current: np.ndarray | None = None) -> Path:
+    """A 1 ms log of the angle ``th`` (quantised as the sensor reads it) under a small voltage."""
+    t = np.arange(len(th)) * 1e-3
+    f = tmp_path / "unexciting.csv"
+    write_log(f, t, 0.5 * np.sin(2 * np.pi * t), 0.11 * np.round(th / 0.11), current)
+    return f
+
+
+def _sine(mean: float, amp: float, hz: float, n: int = 3000) -> np.ndarray:
+    return mean + amp * np.sin(2 * np.pi * hz * np.arange(n) * 1e-3)
+
+
+def _one_way() -> np.ndarray:
+    """Held at 45 deg, a fast fall to 35 deg (100 deg/s), then a slow one to 14 deg (10 deg/s):
+    the plate slides only downwards, on both segments."""
+    return np.concatenate(
+        [np.full(200, 45.0), np.linspace(45.0, 35.0, 100), np.linspace(35.0, 14.0, 2100)]
+    )
+
+
+@pytest.mark.parametrize(
+    ("theta", "with_current", "match"),
+    [
+        (_sine(30.0, 8.0, 1.5), False, r"theta_LH_deg .*no log crosses the limp-home band"),
+        (_sine(20.0, 5.0, 0.25), False, r"J_kg_m2 .*never moves faster than"),
+        (_sine(25.0, 10.0, 1.5), True, r"R_a_ohm .*never exceeds 0.1 A"),
+        (_sine(17.3, 3.3, 4.0), False, r"above_preload_Nm .*never slides above limp-home"),
+        (_one_way(), False, r"M_C_Nm .*never slides both ways"),
+    ],
+    ids=["no-LH-crossing", "no-fast-move", "no-current", "no-upper-slide", "one-way"],
+)
+def test_an_experiment_that_does_not_excite_a_parameter_names_it_and_writes_nothing(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    theta: np.ndarray,
+    with_current: bool,
+    match: str,
+) -> None:
+    cur = np.full(len(theta), 0.05) if with_current else None
+    f = _angle_log(tmp_path, theta, cur)
+    out = tmp_path / "my.toml"
+    assert main(["identify", str(f), "--out", str(out), "--quiet", "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert re.search(match, err), err
+    assert "is not identifiable from these logs" in err
     assert not out.exists()
