@@ -43,8 +43,12 @@ def test_identify_fits_a_small_log_and_writes_a_file_every_command_accepts(
     log = tmp_path / "bench.csv"
     write_log(log, plan.t_s, plan.u_volt, th)
     out = tmp_path / "my.toml"
-    assert main(["identify", str(log), "--out", str(out), "--quiet", "--max-evaluations", "8"]) == 0
+    plots = tmp_path / "plots"
+    argv = ["identify", str(log), "--out", str(out), "--quiet", "--max-evaluations", "8"]
+    assert main([*argv, "--plot", str(plots)]) == 0
     text = capsys.readouterr().out
+    (png,) = plots.glob("*.png")  # one figure per log: measured against simulated, residual
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.name in text
     assert "J, M_C and the spring torques are known only in proportion to it" in text
     ident = load_params(out)
     raw = out.read_text()

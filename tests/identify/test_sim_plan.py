@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from etcgen.cli import main
 from etcgen.config import load_params
 from etcgen.identify import sim
 from etcgen.identify.plan import SLOW_STOP_RAD_S, build_plan, check_plan, stall_safe_voltage
@@ -73,3 +76,23 @@ def test_the_plan_keeps_current_speed_and_stop_arrival_within_bounds(corner: tup
     assert chk.max_abs_current_A <= P.limits.i_a_max_A
     assert chk.max_abs_omega_rad_s <= 150.0
     assert chk.stop_arrival_rad_s <= SLOW_STOP_RAD_S
+
+
+def test_the_experiment_command_writes_the_plan_and_prints_its_bounds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "plan.csv"
+    assert main(["identify", "--experiment", "--out", str(out), "--sample-ms", "2"]) == 0
+    text = capsys.readouterr().out
+    rows = out.read_text().splitlines()
+    assert rows[0] == "t_s,u_volt"
+    t, u = np.loadtxt(rows[1:], delimiter=",", unpack=True)
+    assert np.allclose(np.diff(t), 2e-3) and t[-1] <= 30.0
+    u_safe = stall_safe_voltage(P)
+    assert np.max(np.abs(u)) <= u_safe + 1e-6
+    assert f"bound |u| <= {u_safe:.3f} V" in text
+    assert "|i_a| <= 2 A, |omega_m| <= 150 rad/s" in text
+    bad = tmp_path / "bad.csv"
+    assert main(["identify", "--experiment", "--out", str(bad), "--sample-ms", "7"]) == 2
+    assert "--sample-ms = 7.0: allowed range [0.5, 5]" in capsys.readouterr().err
+    assert not bad.exists()
