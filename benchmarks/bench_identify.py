@@ -10,7 +10,10 @@ the wall time of the slowest identification. A constant load torque is not separ
 spring preloads (it adds to the spring on both segments), so the preloads are compared as the
 angle sees them: above + m_L and below - m_L.
 
-    python benchmarks/bench_identify.py [--draws 20] [--json FILE] [--closed-loop 3] [--results]
+    python benchmarks/bench_identify.py [--draws 20] [--json FILE] [--results]
+
+The loop closed on the identified throttles (identify -> synth -> emit -> SIL) is
+``benchmarks/bench_identify_loop.py``.
 """
 
 from __future__ import annotations
@@ -105,19 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", metavar="FILE", default=None)
     ap.add_argument("--jobs", type=int, default=2, help="worker processes of each fit")
     ap.add_argument("--max-evaluations", type=int, default=MAX_EVALUATIONS, help="per fit")
-    ap.add_argument(
-        "--closed-loop",
-        type=int,
-        default=0,
-        metavar="N",
-        help="also identify -> synth -> emit -> SIL for the first N draws (a synthesis each)",
-    )
-    ap.add_argument("--only-closed-loop", action="store_true", help="skip the identification table")
     args = ap.parse_args(argv)
     base = load_params()
-    if args.only_closed_loop:
-        print(closed_loop(base, args.closed_loop, args.seed, Path("build/identify")))
-        return 0
     plan = build_plan(base)
     dt = float(plan.t_s[1] - plan.t_s[0])
     rows = []
@@ -159,73 +151,9 @@ def main(argv: list[str] | None = None) -> int:
                     flush=True,
                 )
     print(summary_table(rows))
-    if args.closed_loop:
-        print(closed_loop(base, args.closed_loop, args.seed, Path("build/identify")))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
     return 0
-
-
-def closed_loop(base: ThrottleParams, n: int, seed: int, out_dir: Path) -> str:
-    """identify -> synth -> emit -> SIL on the throttle itself, for the first n draws, next to
-    the law of the default file on the same throttle; every step of the paper's scenarios
-    judged by the nominal demands (etcgen.bench.metrics.STEP_LIMITS)."""
-    from etcgen.bench.metrics import STEP_LIMITS
-    from etcgen.bench.sil import make_controllers, run_one
-    from etcgen.config import default_config_path
-    from etcgen.identify.report import parameter_file, write_parameter_file
-    from etcgen.model.scenarios import SCENARIOS
-    from etcgen.synthesis.controller import cached_synthesis
-
-    plan = build_plan(base)
-    dt = float(plan.t_s[1] - plan.t_s[0])
-    default_art, _, _ = cached_synthesis(base)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    lines = [
-        f"{'draw':>4} {'law':<10} {'steps':>5} {'meet':>5} {'settle small ms':>15} "
-        f"{'settle 15deg ms':>15} {'over deg':>8} {'u p2p mV':>8}  misses"
-    ]
-    for d in range(n):
-        thr = draw_plant(base, seed + d)
-        th, cur = record_plan(thr, plan.u_volt, dt)
-        cur_q = CURRENT_RESOLUTION_A * np.round(cur / CURRENT_RESOLUTION_A)
-        log_path = out_dir / f"draw{seed + d}.csv"
-        write_log(log_path, plan.t_s, plan.u_volt, th, cur_q)
-        res = fit([read_log(log_path, base)], base, jobs=2)
-        toml = out_dir / f"draw{seed + d}.toml"
-        ident = write_parameter_file(
-            toml, parameter_file(default_config_path().read_text(), res, [str(log_path)])
-        )
-        t0 = time.perf_counter()
-        art, _, reused = cached_synthesis(ident)
-        print(
-            f"draw {seed + d}: synthesis {'reused' if reused else 'done'} in "
-            f"{time.perf_counter() - t0:.0f} s",
-            flush=True,
-        )
-        for label, a, p in (("identified", art, ident), ("default", default_art, base)):
-            ctrl = make_controllers(["optimal"], a, p)["optimal"]
-            steps = []
-            for sc in SCENARIOS.values():
-                r = run_one("optimal", ctrl, sc, p, thr.params, const_load_Nm=thr.m_L_Nm)
-                steps += r.steps
-            miss: dict[str, int] = {}
-            for s in steps:
-                for v in STEP_LIMITS.violations(s):
-                    miss[v] = miss.get(v, 0) + 1
-            meet = sum(not STEP_LIMITS.violations(s) for s in steps)
-            small = [s.settling_s for s in steps if STEP_LIMITS.is_small(s)]
-            large = [s.settling_s for s in steps if abs(s.step_deg) > 10.0]
-            lines.append(
-                f"{seed + d:>4} {label:<10} {len(steps):>5} {meet:>5} "
-                f"{1e3 * max(small, default=float('nan')):>15.1f} "
-                f"{1e3 * max(large, default=float('nan')):>15.1f} "
-                f"{max(s.overshoot_deg for s in steps):>8.3f} "
-                f"{1e3 * max(s.u_p2p_ss_V for s in steps):>8.1f}  "
-                + (", ".join(f"{k} {v}" for k, v in sorted(miss.items())) or "-")
-            )
-            print(lines[-1], flush=True)
-    return "\n".join(lines)
 
 
 def summary_table(rows: list[dict]) -> str:

@@ -57,6 +57,15 @@ QS_MARGIN_DEG = 1.0
 #: How far from BASE's limp-home a rest without voltage counts as a rest at limp-home [deg]:
 #: twice the assembly tolerance of theta_LH.
 LH_SEARCH_DEG = 0.5
+#: theta_LH is searched within this many quanta of its rest-based guess: a plate resting in the
+#: narrow LH band reads the quantum cell holding theta_LH, so the mean rest reading is within
+#: half a quantum of it (eq. 7); the margin beyond the half is for rests that straddle a cell
+#: edge. Unbounded, a fit can trade theta_LH a quantum off against the torques and stay there.
+LH_BOUND_QUANTA = 0.6
+#: A fit whose angle residual exceeds this many times the quantiser's q / sqrt(12) has stopped in
+#: a local minimum (a model that can follow the plant leaves the quantisation only), and is
+#: solved once more from the other start; the lower cost is kept.
+RESTART_RMS_FACTOR = 1.25
 #: Least standard deviation of a current residual [A]: so that the current, read far finer
 #: than the angle, does not drown the angle residual (the fit would trade the angle for the
 #: armature lag between samples).
@@ -434,8 +443,16 @@ def _fit(
             guess = {k: v * kk if k != "theta_LH_deg" else v for k, v in guess.items()}
             guess["R_a_ohm"] = r_guess
             guess["K_t_Nm_per_A"] = k_guess
-    x_base = x_of({})
-    x_qs = x_of(guess)
+    lo = np.array([pr.lo for pr in params])
+    hi = np.array([pr.hi for pr in params])
+    if "theta_LH_deg" in guess:  # within the quantum cell the rests read (LH_BOUND_QUANTA)
+        i_lh = names.index("theta_LH_deg")
+        pr_lh = params[i_lh]
+        for bound, side in ((lo, -1.0), (hi, 1.0)):
+            edge = guess["theta_LH_deg"] + side * LH_BOUND_QUANTA * q
+            bound[i_lh] = (edge - base_value(pr_lh)) / pr_lh.unit
+    x_base = np.clip(x_of({}), lo + 1e-6, hi - 1e-6)
+    x_qs = np.clip(x_of(guess), lo + 1e-6, hi - 1e-6)
     sims = simulate([x_base, x_qs])
     cost = [float(np.sum(residuals(sims, j) ** 2)) for j in range(2)]
     start = "quasi-static" if cost[1] <= cost[0] else "BASE"
@@ -453,9 +470,6 @@ def _fit(
             if progress is not None:
                 progress(evals[0], float(np.sum(cache[key] ** 2)))
         return cache[key]
-
-    lo = np.array([pr.lo for pr in params])
-    hi = np.array([pr.hi for pr in params])
 
     def jac(x: Array) -> Array:
         f0 = fun(x)
@@ -476,9 +490,24 @@ def _fit(
             progress(evals[0], float(np.sum(f0**2)))
         return J
 
-    sol = least_squares(
-        fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=max_nfev
-    )
+    def solve(x_start: Array) -> Any:
+        return least_squares(
+            fun, x_start, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=max_nfev
+        )
+
+    def angle_rms_deg(f: Array) -> float:
+        """The fitted angle residual's rms [deg] from the stacked residual vector."""
+        parts, at = [], 0
+        for lg, nf in zip(logs, n_fit, strict=True):
+            parts.append(f[at : at + nf])
+            at += 2 * nf if has_current and lg.current is not None else nf
+        return float(np.sqrt(np.mean(np.concatenate(parts) ** 2))) * sig_th
+
+    sol = solve(x0)
+    if angle_rms_deg(sol.fun) > RESTART_RMS_FACTOR * sig_th:  # a local minimum: the other start
+        other = solve(x_base if start == "quasi-static" else x_qs)
+        if other.cost < sol.cost:
+            sol, start = other, "BASE" if start == "quasi-static" else "quasi-static"
     x = sol.x
     Jm = sol.jac
     dof = max(1, Jm.shape[0] - Jm.shape[1])
