@@ -57,14 +57,12 @@ QS_MARGIN_DEG = 1.0
 #: How far from BASE's limp-home a rest without voltage counts as a rest at limp-home [deg]:
 #: twice the assembly tolerance of theta_LH.
 LH_SEARCH_DEG = 0.5
-#: theta_LH is searched within this many quanta of its rest-based guess: a plate resting in the
-#: narrow LH band reads the quantum cell holding theta_LH, so the mean rest reading is within
-#: half a quantum of it (eq. 7); the margin beyond the half is for rests that straddle a cell
-#: edge. Unbounded, a fit can trade theta_LH a quantum off against the torques and stay there.
-LH_BOUND_QUANTA = 0.6
 #: A fit whose angle residual exceeds this many times the quantiser's q / sqrt(12) has stopped in
-#: a local minimum (a model that can follow the plant leaves the quantisation only), and is
-#: solved once more from the other start; the lower cost is kept.
+#: a local minimum (a model that can follow the plant leaves only the quantisation). It is solved
+#: once more from where it stopped with theta_LH back at the mean rest reading at limp-home (a
+#: plate resting in the narrow LH band reads the quantum cell that holds theta_LH, eq. 7): the
+#: minimum it finds otherwise trades theta_LH a quantum off against the torques. The lower cost
+#: is kept.
 RESTART_RMS_FACTOR = 1.25
 #: Least standard deviation of a current residual [A]: so that the current, read far finer
 #: than the angle, does not drown the angle residual (the fit would trade the angle for the
@@ -145,6 +143,7 @@ class FitResult:
     simulated: list[Array] = field(default_factory=list)  # angle per log over the whole log
     simulated_current: list[Array] = field(default_factory=list)
     n_fit: list[int] = field(default_factory=list)  # fitted samples per log
+    restarted: bool = False  # solved once more from a local minimum (RESTART_RMS_FACTOR)
 
 
 def _smooth_speed(log: BenchLog) -> Array:
@@ -443,16 +442,8 @@ def _fit(
             guess = {k: v * kk if k != "theta_LH_deg" else v for k, v in guess.items()}
             guess["R_a_ohm"] = r_guess
             guess["K_t_Nm_per_A"] = k_guess
-    lo = np.array([pr.lo for pr in params])
-    hi = np.array([pr.hi for pr in params])
-    if "theta_LH_deg" in guess:  # within the quantum cell the rests read (LH_BOUND_QUANTA)
-        i_lh = names.index("theta_LH_deg")
-        pr_lh = params[i_lh]
-        for bound, side in ((lo, -1.0), (hi, 1.0)):
-            edge = guess["theta_LH_deg"] + side * LH_BOUND_QUANTA * q
-            bound[i_lh] = (edge - base_value(pr_lh)) / pr_lh.unit
-    x_base = np.clip(x_of({}), lo + 1e-6, hi - 1e-6)
-    x_qs = np.clip(x_of(guess), lo + 1e-6, hi - 1e-6)
+    x_base = x_of({})
+    x_qs = x_of(guess)
     sims = simulate([x_base, x_qs])
     cost = [float(np.sum(residuals(sims, j) ** 2)) for j in range(2)]
     start = "quasi-static" if cost[1] <= cost[0] else "BASE"
@@ -490,6 +481,9 @@ def _fit(
             progress(evals[0], float(np.sum(f0**2)))
         return J
 
+    lo = np.array([pr.lo for pr in params])
+    hi = np.array([pr.hi for pr in params])
+
     def solve(x_start: Array) -> Any:
         return least_squares(
             fun, x_start, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=max_nfev
@@ -504,10 +498,18 @@ def _fit(
         return float(np.sqrt(np.mean(np.concatenate(parts) ** 2))) * sig_th
 
     sol = solve(x0)
-    if angle_rms_deg(sol.fun) > RESTART_RMS_FACTOR * sig_th:  # a local minimum: the other start
-        other = solve(x_base if start == "quasi-static" else x_qs)
-        if other.cost < sol.cost:
-            sol, start = other, "BASE" if start == "quasi-static" else "quasi-static"
+    restarted = False
+    if angle_rms_deg(sol.fun) > RESTART_RMS_FACTOR * sig_th:  # a local minimum
+        x_re = sol.x.copy()
+        if "theta_LH_deg" in guess:
+            i_lh = names.index("theta_LH_deg")
+            x_re[i_lh] = x_qs[i_lh]
+        else:
+            x_re = x_base if start == "quasi-static" else x_qs
+        again = solve(x_re)
+        restarted = again.cost < sol.cost
+        if restarted:
+            sol = again
     x = sol.x
     Jm = sol.jac
     dof = max(1, Jm.shape[0] - Jm.shape[1])
@@ -557,4 +559,5 @@ def _fit(
         simulated=[w[0][0] for w in whole],
         simulated_current=[w[1][0] for w in whole],
         n_fit=n_fit,
+        restarted=restarted,
     )

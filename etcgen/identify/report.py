@@ -87,6 +87,7 @@ def summary(res: FitResult, base: ThrottleParams) -> dict[str, Any]:
         "parameters": rows,
         "correlation": {"names": res.names, "matrix": np.round(res.correlation, 4).tolist()},
         "start": res.start,
+        "restarted": res.restarted,
         "fit_rms_deg": res.fit_rms_deg,
         "validation_rms_deg": res.validation_rms_deg,
         "fit_rms_A": res.fit_rms_A,
@@ -118,7 +119,10 @@ def summary_text(out: dict[str, Any]) -> str:
         if abs(mat[i, j]) > 0.9
     ]
     lines.append("strong correlations (|r| > 0.9): " + (", ".join(strong) or "none"))
-    lines.append(f"fit started from the {out['start']} guess, {out['evaluations']} evaluations")
+    again = ", restarted once from a local minimum" if out["restarted"] else ""
+    lines.append(
+        f"fit started from the {out['start']} guess{again}, {out['evaluations']} evaluations"
+    )
     if out["note"]:
         lines.append(f"note: {out['note']}")
     return "\n".join(lines)
