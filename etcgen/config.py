@@ -138,6 +138,14 @@ class Design:
 
 
 @dataclass(frozen=True)
+class Authority:
+    rest_samples: int = _num(0, 1000, "samples, 0: off")
+    margin_M_C: float = _num(0.0, 10.0, "1 (relative to M_C)")
+    gain_min: float = _num(0.1, 1.0, "1")
+    gain_max: float = _num(1.0, 10.0, "1")
+
+
+@dataclass(frozen=True)
 class Firmware:
     law_work_budget: int = _num(0, 2**31, "work units (Cortex-M4 instructions) per step, 0: none")
 
@@ -178,6 +186,7 @@ SECTIONS: dict[str, type] = {
     "prefilter": Prefilter,
     "design": Design,
     "ukf": Ukf,
+    "authority": Authority,
     "firmware": Firmware,
 }
 
@@ -207,6 +216,7 @@ class ThrottleParams:
     prefilter: Prefilter
     design: Design
     ukf: Ukf
+    authority: Authority
     firmware: Firmware
 
     # ---- derived constants (paper symbols) -------------------------------------------------

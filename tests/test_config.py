@@ -102,6 +102,17 @@ def test_wrong_type_integer() -> None:
     expect_error(d, "design.levels = 6.5", "integer")
 
 
+@pytest.mark.parametrize(
+    ("field", "value", "allowed"),
+    [("gain_min", 1.2, "allowed range [0.1, 1.0]"), ("gain_max", 0.9, "allowed range [1.0, 10.0]")],
+)
+def test_authority_gain_range_must_contain_one(field: str, value: float, allowed: str) -> None:
+    """The learned gain starts at 1 (the model's own motor): its range must contain it."""
+    d = raw_default()
+    d["authority"][field] = value
+    expect_error(d, f"authority.{field} = {value}", allowed)
+
+
 def test_non_physical_inertia() -> None:
     d = raw_default()
     d["motor"]["J_kg_m2"] = 0.0

@@ -14,6 +14,7 @@ from typing import Any
 from etcgen.codegen.render import render
 from etcgen.config import ThrottleParams
 from etcgen.control import fallback as fb
+from etcgen.control.authority import AuthorityGain
 from etcgen.control.governor import governor_step_deg
 from etcgen.control.prefilter import Prefilter
 from etcgen.estimation.ukf import ThrottleUKF
@@ -53,6 +54,7 @@ def step_sources(art: ControllerArtifact, p: ThrottleParams) -> dict[str, str]:
     box = art.meta["input_box_si"]
     ukf = ThrottleUKF(p)
     pf = Prefilter.from_params(p)
+    au = AuthorityGain(p)
     ctx: dict[str, Any] = {
         "param_hash": p.hash(),
         "summary": "Control step: prefilter, UKF, time-optimal law, fallback, saturation.",
@@ -77,6 +79,11 @@ def step_sources(art: ControllerArtifact, p: ThrottleParams) -> dict[str, str]:
         "volt_per_mL": ukf.volt_per_Nm / p.design.m_f_scale,
         "k_ch": p.motor.K_ch,
         "i_max": p.limits.i_a_max_A,
+        "authority_n": p.authority.rest_samples,
+        "authority_margin": au.margin_V,
+        "authority_gain_min": p.authority.gain_min,
+        "authority_gain_max": p.authority.gain_max,
+        "volt_per_Nm": p.volt_per_Nm,
         **fallback_constants(p),
     }
     assert all(math.isfinite(v) for v in ctx.values() if isinstance(v, float))

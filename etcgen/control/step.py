@@ -4,8 +4,8 @@ One sample, in this order (the C API contract of ``etc_step``):
 
 1. bad input: theta_meas or ref non-finite or outside ``[sensor.min_deg, sensor.max_deg]`` ->
    ``BAD_INPUT``. The measurement update is skipped (the estimate keeps its prediction), the
-   prefilter keeps its state, and the safe voltage is the law's previous voltage (plus the
-   load offset), which holds the plate near where it is; the UKF still predicts with it.
+   prefilter keeps its state, and the safe voltage is the law's previous voltage (as 7.),
+   which holds the plate near where it is; the UKF still predicts with it.
 2. prefilter r_f with ref (clamped to the travel less ``prefilter.stop_inset_deg``, paper Sec. V);
 3. UKF measurement update with theta_meas (gating inside the filter); then the rest detector
    (``prefilter.rest_samples`` > 0): a reading unchanged for that many samples means the plate
@@ -20,14 +20,19 @@ One sample, in this order (the C API contract of ``etc_step``):
    r_f = r) du = 0 with status 0, the quiet steady state of X^I, whatever the estimated
    presliding state (one quantum cannot observe it), and the applied voltage (the load offset
    of 7. included) is held; otherwise
+   the motor's authority learned at rest (:mod:`etcgen.control.authority`): a reading that
+   stays unchanged while the law's previous voltage lies beyond the model's friction band of
+   that reading updates the gain g of applied per model voltage, and the law's previous
+   voltage moves to the band's edge; then the
    law on xbar = [omega^, theta^, m_f^, u_prev, r_f] with u_prev the law's own previous voltage;
    if it answers OUTSIDE with r_f farther than ``governor_deg`` from theta^, the law once more
    with the reference governed to that distance (:mod:`etcgen.control.governor`);
 6. fallback (:func:`etcgen.control.fallback.fallback_voltage`) when the law still answers OUTSIDE;
-7. load offset R_a m_L / (K_t K_ch) when the m_L state is on, limited so that the current of
-   eq. (8) at the law's last speed input stays within ``limits.i_a_max_A`` (or the law's own);
+7. the plant's voltage g u_law plus the load offset R_a m_L / (K_t K_ch) when the m_L state is
+   on, limited (when either acts) so that the current of eq. (8) at the law's last speed input
+   stays within ``limits.i_a_max_A`` (or the law's own);
 8. saturation of the total to +-u_max and to the du limit around the previous total;
-9. UKF prediction with the applied voltage.
+9. UKF prediction with the model's voltage, the applied one over g.
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from etcgen.config import ThrottleParams, stored_params
+from etcgen.control.authority import AuthorityGain
 from etcgen.control.fallback import armature_current, fallback_voltage, voltage_for_current
 from etcgen.control.governor import governed_reference, governor_step_deg
 from etcgen.control.prefilter import Prefilter
@@ -89,6 +95,7 @@ class ControlStep:
         self.rest_n = params.prefilter.rest_samples  # the rest detector (0: off)
         self.rest_meas = 0.0  # the reading it counts [deg]
         self.rest_count = 0  # samples that reading has stayed unchanged (capped at rest_n)
+        self.authority = AuthorityGain(params)
 
     def init(self, theta_meas_deg: float) -> None:
         """r_f = theta_meas, u_prev = 0, the filter at rest with P0 (an invalid theta_meas:
@@ -100,23 +107,26 @@ class ControlStep:
         self.u_law = self.u_total = 0.0
         self.xbar = np.zeros(5)  # as etc_init: the offset limit reads xbar[0] on bad input
         self.rest_meas, self.rest_count = float(np.float32(theta_meas_deg)), 0
+        self.authority.reset(theta_meas_deg)
 
     def _valid(self, x: float) -> bool:
         s = self.p.sensor
         return math.isfinite(x) and s.min_deg <= x <= s.max_deg
 
-    def _with_offset(self, u_law: float) -> float:
-        """u_law plus the load offset (eqs. 3, 8), limited so that the armature current of
-        eq. (8) at the law's last speed input (omega-hat clamped to its box, xbar[0]; kept on
-        bad input) stays within ``limits.i_a_max_A``, or within the law's own current where that
-        is larger: an m_L that took up a model error in a fast move must not drive the plant
-        past its current."""
-        if self.ukf.n < 4:
+    def _plant_voltage(self, u_law: float) -> float:
+        """The learned gain times u_law plus the load offset (eqs. 3, 8), limited so that the
+        armature current of eq. (8) at the law's last speed input (omega-hat clamped to its box,
+        xbar[0]; kept on bad input) stays within ``limits.i_a_max_A``, or within the law's own
+        current where that is larger: a gain or an m_L that took up a model error must not drive
+        the plant past its current."""
+        if self.ukf.n < 4 and not self.authority.enabled:
             return u_law
+        u = self.authority.gain * u_law
+        if self.ukf.n == 4:
+            u += float(self.ukf.x_si[3]) * self.ukf.volt_per_Nm
         w = float(self.xbar[0])
         i_cap = max(abs(armature_current(self.p, u_law, w)), self.p.limits.i_a_max_A)
         u_lo, u_hi = voltage_for_current(self.p, -i_cap, w), voltage_for_current(self.p, i_cap, w)
-        u = u_law + float(self.ukf.x_si[3]) * self.ukf.volt_per_Nm
         return min(max(u, u_lo), u_hi)
 
     def _saturate(self, u: float) -> float:
@@ -126,7 +136,7 @@ class ControlStep:
 
     def step(self, theta_meas_deg: float, ref_deg: float) -> StepResult:
         if not (self._valid(theta_meas_deg) and self._valid(ref_deg)):
-            u = self._apply(self._with_offset(self.u_law))
+            u = self._apply(self._plant_voltage(self.u_law))
             return StepResult(u, BAD_INPUT, self.xbar.copy(), False)
         r_f = self.prefilter.step(ref_deg)
         accepted = self.ukf.update(theta_meas_deg).accepted
@@ -134,10 +144,14 @@ class ControlStep:
         x = np.clip(self.ukf.x_si[:3], self.lo[:3], self.hi[:3])
         self.prefilter.far_side_snap(ref_deg, float(x[1]))
         r_f = self.prefilter.snap(ref_deg, float(x[0]))
-        self.xbar = np.array([x[0], x[1], x[2], self.u_law, r_f])
         r = self.prefilter.clamp(ref_deg)
-        governed = False
         hold = at_rest and r_f == r and abs(r - theta_meas_deg) <= self.p.design.tracking_error_deg
+        if hold:
+            self.authority.skip(theta_meas_deg)
+        else:
+            self.u_law = self.authority.learn(theta_meas_deg, self.u_law)
+        self.xbar = np.array([x[0], x[1], x[2], self.u_law, r_f])
+        governed = False
         if hold:
             du, status = 0.0, 0  # the quiet steady state
         else:
@@ -152,7 +166,7 @@ class ControlStep:
         # the law's voltage stays within the limits by construction; the fallback's too
         self.u_law = min(max(u_law, -self.p.limits.u_max_V), self.p.limits.u_max_V)
         # the quiet steady state holds the applied voltage, the load offset included
-        u = self._apply(self.u_total if hold else self._with_offset(self.u_law))
+        u = self._apply(self.u_total if hold else self._plant_voltage(self.u_law))
         return StepResult(u, status, self.xbar.copy(), accepted, governed, hold)
 
     def _rest(self, theta_meas_deg: float) -> bool:
@@ -188,7 +202,7 @@ class ControlStep:
     def _apply(self, u: float) -> float:
         u = self._saturate(u)
         self.u_total = u
-        self.ukf.predict(u)
+        self.ukf.predict(u / self.authority.gain)  # the model's voltage
         return u
 
 

@@ -36,6 +36,8 @@ WEAK_PLANT = P.replace(
     K_t_Nm_per_A=0.8 * P.motor.K_t_Nm_per_A,
     K_v_V_s_per_rad=0.8 * P.motor.K_v_V_s_per_rad,
 )
+#: ... a hot motor (R_a +35 %), on which the step learns the motor's authority at rest
+HOT_PLANT = P.replace("motor", R_a_ohm=1.35 * P.motor.R_a_ohm)
 #: ... with the step's rest detector on (off in the shipped file)
 P_REST = P.replace("prefilter", rest_samples=4)
 TOL_THETA_DEG, TOL_OMEGA, TOL_U = 1e-3, 1e-2, 1e-3
@@ -85,6 +87,17 @@ def test_c_step_with_the_load_state_equals_python_on_replay(
     assert seen["limited"] > 0  # ... and with the offset cut to the current limit
 
 
+def test_c_step_learning_the_authority_equals_python_on_replay(
+    default_artifact: ControllerArtifact, src_dirs: dict[str, Path]
+) -> None:
+    """The authority learned at rest on a hot motor: the learned gain, the law's voltage moved
+    to the friction band's edge and the current limit of the gained voltage, compared where
+    they act."""
+    assert P.authority.rest_samples > 0  # on in the shipped file
+    seen = _replay(default_artifact, src_dirs["shipped"], "stairs2_above_lh", P, HOT_PLANT)
+    assert seen["learned"] > 100  # compared samples with a learned gain
+
+
 def test_c_step_with_the_rest_detector_equals_python_on_replay(
     default_artifact: ControllerArtifact, src_dirs: dict[str, Path]
 ) -> None:
@@ -104,7 +117,8 @@ def _replay(
 ) -> dict[str, int]:
     """Replay a closed-loop run of the Python step on ``plant`` through both steps (a NaN
     reading at the samples ``bad_at``); returns how many compared samples were fast moves, how
-    many had the load offset cut to the current limit and how many held the applied voltage."""
+    many had the gained voltage or the load offset cut to the current limit, how many held the
+    applied voltage and how many had a learned gain."""
     rec = run(StepController(artifact_step(art, params=p)), SCENARIOS[scenario], p, plant)
     meas = rec.theta_meas.copy()
     meas[list(bad_at)] = np.nan
@@ -112,16 +126,17 @@ def _replay(
     py.init(float(meas[0]))
     c.init(float(meas[0]))
     events, since_event, worst = 0, SETTLE_STEPS + 1, np.zeros(3)
-    seen = {"fast": 0, "limited": 0, "held": 0}
+    seen = {"fast": 0, "limited": 0, "held": 0, "learned": 0}
     for k in range(len(rec.r)):
         u_before = py.u_total
         res = py.step(float(meas[k]), float(rec.r[k]))
         limited = (
-            py.ukf.n == 4
+            (py.ukf.n == 4 or py.authority.gain != 1.0)
             and not res.held  # the quiet steady state holds the applied voltage instead
             and _check_offset_limit(py, res.xbar, res.u_volt, u_before, p)
         )
         u_c = c.step(float(meas[k]), float(rec.r[k]))
+        assert c.ctx.gain == pytest.approx(py.authority.gain, rel=TOL_U), k  # as u_law
         branch_differs = (
             py.law.region != c.region  # type: ignore[attr-defined]
             or res.status != c.status
@@ -140,6 +155,7 @@ def _replay(
         seen["fast"] += abs(float(res.xbar[0])) > p.ukf.moving_omega_rad_s
         seen["limited"] += limited
         seen["held"] += res.held
+        seen["learned"] += py.authority.gain != 1.0
     assert events <= MAX_EVENT_SHARE * len(rec.r), events
     print(f"{scenario}: {len(rec.r)} steps, {events} events, worst dtheta/domega/du {worst}")
     return seen
@@ -148,14 +164,16 @@ def _replay(
 def _check_offset_limit(
     py: ControlStep, xbar: np.ndarray, u: float, u_before: float, p: ThrottleParams
 ) -> bool:
-    """The applied voltage is u_law plus the load offset, clipped to the voltages whose current
-    (eq. 8 at the law's speed input) is within max(i_a,max, the law's own current), wherever
-    the step's u and du saturation does not bind; returns whether the clip cut the offset."""
+    """The applied voltage is the learned gain times u_law plus the load offset, clipped to the
+    voltages whose current (eq. 8 at the law's speed input) is within max(i_a,max, the law's own
+    current), wherever the step's u and du saturation does not bind; returns whether the clip
+    cut the voltage."""
     m, w = p.motor, float(xbar[0])
     i_cap = max(p.limits.i_a_max_A, _current(p, py.u_law, w))
     lo = (m.K_v_V_s_per_rad * w - m.R_a_ohm * i_cap) / m.K_ch
     hi = (m.K_v_V_s_per_rad * w + m.R_a_ohm * i_cap) / m.K_ch
-    want = py.u_law + float(py.ukf.x_si[3]) * py.ukf.volt_per_Nm
+    offset = float(py.ukf.x_si[3]) * py.ukf.volt_per_Nm if py.ukf.n == 4 else 0.0
+    want = py.authority.gain * py.u_law + offset
     lim = p.limits
     if abs(u) < lim.u_max_V and abs(u - u_before) < lim.du_max_V:
         assert u == pytest.approx(min(max(want, lo), hi), abs=1e-12), (u, want, lo, hi)

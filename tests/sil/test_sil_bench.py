@@ -216,8 +216,8 @@ CI_RANDOM_STEPS = 20
 #: of 3 x (the random steps + the named scenarios), and limit cycles at rest): the figures
 #: measured with the shipped configuration are the bounds, so that a regression fails; the
 #: target is every step and no limit cycle.
-CI_EDGE_OK_MIN = {"optimal": 54, "pid": 50}
-CI_EDGE_LIMIT_CYCLES_MAX = {"optimal": 37, "pid": 37}
+CI_EDGE_OK_MIN = {"optimal": 60, "pid": 50}
+CI_EDGE_LIMIT_CYCLES_MAX = {"optimal": 29, "pid": 37}
 
 
 @pytest.fixture(scope="module")
