@@ -3,7 +3,7 @@ fixed-point law) on the CT plant, once with its UKF and once with the plant's tr
 place (an oracle estimator), on the named scenarios, with the paper's prefilter or without.
 
 Run:  python benchmarks/bench_oracle.py [--scenario NAME ...] [--prefilter on|off] [--jobs N]
-      python benchmarks/bench_oracle.py --robust FILE   # FILE: bench_robust.py --json output
+      python benchmarks/bench_oracle.py --robust FILE [--config F]  # FILE: bench_robust.py --json
 
 Prints per scenario and estimator every step as size deg: settling ms / overshoot deg, and the
 peak speed. The oracle passes the plant's m_f in the DT model's convention: a sliding plant has
@@ -113,13 +113,14 @@ def step_cells(rec: Any) -> str:
     )
 
 
-def one_robust(job: tuple[str, int, int, str, int]) -> list[dict[str, Any]]:
+def one_robust(job: tuple[str, int, int, str, int, str | None]) -> list[dict[str, Any]]:
     """The oracle on throttle ``job[1]`` of kind ``job[0]`` (seed0 ``job[2]``) in case
     ``job[3]`` (a named scenario with the throttle's load step, or "random": the first
     ``job[4]`` steps of its random reference), with the throttle's constant load, as the
-    robust runs: the steps' metrics and the demands each misses."""
-    kind, i, seed0, case, k = job
-    p = load_params()
+    robust runs, with the parameter file ``job[5]`` (None: the shipped one): the steps'
+    metrics and the demands each misses."""
+    kind, i, seed0, case, k, config = job
+    p = load_params(config)
     art = cached_synthesis(p)[0]
     t = robust_throttle(p, kind, i, seed0)
     if case == "random":
@@ -144,7 +145,7 @@ def one_robust(job: tuple[str, int, int, str, int]) -> list[dict[str, Any]]:
     ]
 
 
-def robust_misses(path: Path, jobs: int, random_steps: int) -> None:
+def robust_misses(path: Path, jobs: int, random_steps: int, config: str | None = None) -> None:
     """The oracle split of a bench_robust.py --json file: of the time-optimal controller's steps
     that miss a demand (within the first ``random_steps`` of each random reference), those the
     same law meets with the true state (the estimator's) and those it misses too (the law's)."""
@@ -155,7 +156,7 @@ def robust_misses(path: Path, jobs: int, random_steps: int) -> None:
     for r in rows:
         steps = r["steps"][:random_steps] if r["case"] == "random" else r["steps"]
         if any(s["violations"] for s in steps):
-            work.append((kind, r["draw"], rob.get("seed0", 0), r["case"], random_steps))
+            work.append((kind, r["draw"], rob.get("seed0", 0), r["case"], random_steps, config))
             picked.append((r, steps))
     print(
         f"{len(work)} optimal runs with a step missing a demand in {path} (random references: "
@@ -192,9 +193,12 @@ def main() -> None:
     ap.add_argument(
         "--random-steps", type=int, default=20, help="with --robust: random steps re-run"
     )
+    ap.add_argument(
+        "--config", metavar="FILE", default=None, help="with --robust: the file's parameter file"
+    )
     args = ap.parse_args()
     if args.robust is not None:
-        robust_misses(args.robust, args.jobs, args.random_steps)
+        robust_misses(args.robust, args.jobs, args.random_steps, args.config)
         return
     jobs = [(n, e, args.prefilter == "on") for n in args.scenario for e in ("ukf", "oracle")]
     print(f"prefilter {args.prefilter}; step size deg: settling ms / overshoot deg")
