@@ -165,6 +165,7 @@ class Ukf:
     q_m_L_Nm: float = _num(0.0, 10.0, "N m per sample", lo_open=True)
     q_m_L_moving_Nm: float = _num(0.0, 10.0, "N m per sample, 0: none")
     moving_omega_rad_s: float = _num(0.0, 1e4, "rad/s")
+    load_rest_samples: int = _num(0, 1000, "samples of an unchanged reading, 0: never")
     slide_omega_rad_s: float = _num(0.0, 1e4, "rad/s")
     quantised_update: bool = _flag()
     model_error_deg: float = _num(0.0, 10.0, "deg")

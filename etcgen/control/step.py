@@ -29,8 +29,10 @@ One sample, in this order (the C API contract of ``etc_step``):
    with the reference governed to that distance (:mod:`etcgen.control.governor`);
 6. fallback (:func:`etcgen.control.fallback.fallback_voltage`) when the law still answers OUTSIDE;
 7. the plant's voltage g u_law plus the load offset R_a m_L / (K_t K_ch) when the m_L state is
-   on, limited (when either acts) so that the current of eq. (8) at the law's last speed input
-   stays within ``limits.i_a_max_A`` (or the law's own);
+   on (taken on every sample the law answers above level 0 or falls back; X^I keeps the offset
+   it was entered with, so that its du = 0 keeps the applied voltage), limited (when either
+   acts) so that the current of eq. (8) at the law's last speed input stays within
+   ``limits.i_a_max_A`` (or the law's own);
 8. saturation of the total to +-u_max and to the du limit around the previous total;
 9. UKF prediction with the model's voltage, the applied one over g.
 """
@@ -91,6 +93,7 @@ class ControlStep:
         self.prefilter = Prefilter.from_params(params)
         self.u_law = 0.0  # the law's own previous voltage (u_prev of xbar)
         self.u_total = 0.0  # the previous applied voltage
+        self.u_load = 0.0  # the load offset applied (V), as X^I last found it
         self.xbar = np.zeros(5)
         self.rest_n = params.prefilter.rest_samples  # the rest detector (0: off)
         self.rest_meas = 0.0  # the reading it counts [deg]
@@ -104,7 +107,7 @@ class ControlStep:
             theta_meas_deg = self.prefilter.r_min_deg
         self.ukf.init(theta_meas_deg, 0.0)
         self.prefilter.reset(theta_meas_deg)
-        self.u_law = self.u_total = 0.0
+        self.u_law = self.u_total = self.u_load = 0.0
         self.xbar = np.zeros(5)  # as etc_init: the offset limit reads xbar[0] on bad input
         self.rest_meas, self.rest_count = float(np.float32(theta_meas_deg)), 0
         self.authority.reset(theta_meas_deg)
@@ -121,9 +124,7 @@ class ControlStep:
         the plant past its current."""
         if self.ukf.n < 4 and not self.authority.enabled:
             return u_law
-        u = self.authority.gain * u_law
-        if self.ukf.n == 4:
-            u += float(self.ukf.x_si[3]) * self.ukf.volt_per_Nm
+        u = self.authority.gain * u_law + self.u_load
         w = float(self.xbar[0])
         i_cap = max(abs(armature_current(self.p, u_law, w)), self.p.limits.i_a_max_A)
         u_lo, u_hi = voltage_for_current(self.p, -i_cap, w), voltage_for_current(self.p, i_cap, w)
@@ -165,6 +166,8 @@ class ControlStep:
             u_law = fallback_voltage(self.p, x[0], x[1], r_f, self.u_law)
         # the law's voltage stays within the limits by construction; the fallback's too
         self.u_law = min(max(u_law, -self.p.limits.u_max_V), self.p.limits.u_max_V)
+        if self.ukf.n == 4 and status != 0:  # X^I keeps the load offset it was entered with
+            self.u_load = float(self.ukf.x_si[3]) * self.ukf.volt_per_Nm
         # the quiet steady state holds the applied voltage, the load offset included
         u = self._apply(self.u_total if hold else self._plant_voltage(self.u_law))
         return StepResult(u, status, self.xbar.copy(), accepted, governed, hold)

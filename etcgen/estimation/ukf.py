@@ -3,7 +3,8 @@
 State (SI at the API): [omega_m, theta, m_f] and, with ``ukf.load_state``, the load torque m_L
 (a random walk, faster while the plate moves fast: ``q_m_L_moving_Nm``; it acts on the plate
 exactly like a voltage offset R_a m_L / (K_t K_ch), eq. 3 with eq. 8, so F passes it to the DT
-PWA model as a shifted input). F is the DT PWA model, H picks theta. The measurement noise is
+PWA model as a shifted input; while the reading rests, ``load_rest_samples``, the update leaves
+its mean). F is the DT PWA model, H picks theta. The measurement noise is
 the quantiser's q^2/12 plus the sensor noise. Internally the state is scaled (m_f and m_L by
 ``design.m_f_scale``, as in the synthesis) so that the covariance stays well conditioned in
 float32 as well.
@@ -84,6 +85,9 @@ class ThrottleUKF:
         #: |omega-hat| > moving_omega; 0 without the m_L state
         self.q_moving = (u.q_m_L_moving_Nm * s) ** 2 if self.n == 4 else 0.0
         self.moving_omega = u.moving_omega_rad_s
+        #: m_L is held while the reading stays unchanged for this many samples (0: never)
+        self.load_rest_n = u.load_rest_samples if self.n == 4 else 0
+        self.rest_meas, self.rest_count = math.nan, 0
         #: a sliding mean faster than this propagates every sigma point with its m_f
         #: (``_sliding_fast``)
         self.slide_omega = u.slide_omega_rad_s
@@ -114,6 +118,7 @@ class ThrottleUKF:
         self.P = self.P0.copy()
         self.u_prev = u_prev
         self.gated_run = 0
+        self.rest_meas, self.rest_count = float(np.float32(theta_meas_deg)), 0
 
     @property
     def x_si(self) -> Array:
@@ -202,6 +207,7 @@ class ThrottleUKF:
         H is linear, so the unscented transform is exact without sigma points: the predicted
         measurement is z_1, its spread P_11 and the cross covariance P e_1 (the weights sum to
         one, the points are symmetric and 2 wc_i (n + lambda) = 1 for i > 0)."""
+        load_held = self._load_at_rest(theta_meas_deg)
         y_mean = float(self.z[1])
         model_err = self.p.ukf.model_error_deg + self.p.ukf.model_error_deg_per_rad_s * abs(
             float(self.z[0])
@@ -219,6 +225,7 @@ class ThrottleUKF:
             Sz = float(self.P[1, 1]) + self.R_noise + model_err**2
             S = Sz + self.R_quantum
         self.gated_run = 0
+        m_L = float(self.z[3]) if load_held else 0.0
         C = self.P[:, 1].copy()
         cell = self._cell_moments(nu, Sz) if self.quantised else None
         if cell is None:
@@ -230,7 +237,25 @@ class ThrottleUKF:
             self.cell_updates += 1
             self.z = self.z + C * (shift / Sz)
             self.P = _sym(self.P - np.outer(C, C) * ((Sz - var) / Sz**2))
+        if load_held:  # m_L^ stays; its variance updates, so that a long rest does not build it up
+            self.z[3] = m_L
         return UpdateResult(True, float(nis))
+
+    def _load_at_rest(self, theta_meas_deg: float) -> bool:
+        """Whether the reading stayed unchanged for ``ukf.load_rest_samples`` samples (counted
+        here, on every reading): then the update leaves m_L^ where it is. At rest the load and
+        the presliding friction torque act as one sum that the reading cannot split, and the
+        update would move m_L^ by the quantisation error of the reading (the plate rests
+        anywhere in its quantum) as if it were a load. Its variance updates as usual, so that
+        it does not grow over a long rest and throw m_L^ at the first move."""
+        if self.load_rest_n <= 0:
+            return False
+        meas = float(np.float32(theta_meas_deg))  # the C filter compares its float argument
+        if meas == self.rest_meas:
+            self.rest_count = min(self.rest_count + 1, self.load_rest_n)
+        else:
+            self.rest_meas, self.rest_count = meas, 0
+        return self.rest_count >= self.load_rest_n
 
     def _cell_moments(self, nu: float, Sz: float) -> tuple[float, float] | None:
         """Mean shift and variance of the prior N(0, Sz) of the reading's error (theta plus

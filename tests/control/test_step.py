@@ -70,3 +70,34 @@ def test_stuck_sensor_and_garbage_keep_limits(step: ControlStep) -> None:
         u_before = res.u_volt
         assert res.status >= 0 or res.status in (OUTSIDE, BAD_INPUT)
     assert np.all(np.isfinite(step.ukf.x_si)) and np.all(np.isfinite(step.ukf.P))
+
+
+def test_load_offset_refreshed_above_level_0_and_held_in_the_invariant_set(
+    default_artifact: ControllerArtifact,
+) -> None:
+    """With the m_L state on, the load offset R_a m_L^ / (K_t K_ch) the plant gets is refreshed
+    on every sample the law answers above level 0 (or falls back) and kept while it answers
+    level 0 (X^I: du = 0 keeps the applied voltage)."""
+    p = P.replace("ukf", load_state=True)
+    levels = [2, 1, 1, 0, 0, 0, 0, 1, 0, 0, OUTSIDE, 0]
+    calls = iter(levels)
+
+    def law_fn(x: np.ndarray) -> tuple[float, int]:
+        return 0.0, next(calls)
+
+    box = default_artifact.meta["input_box_si"]
+    st = ControlStep(p, law_fn, np.array(box["lo"]), np.array(box["hi"]))
+    st.init(30.03)
+    m_Ls = [0.0012, -0.0009, 0.0003, 0.0015, -0.0015, 0.0, 0.0011, -0.0003, 0.001, 0.0, -0.002, 0.0]
+    held = math.nan
+    for level, m_L in zip(levels, m_Ls, strict=True):
+        st.ukf.z[3] = m_L * p.design.m_f_scale
+        res = st.step(30.03, 30.03)
+        if level != 0:
+            want = float(st.ukf.x_si[3]) * p.volt_per_Nm
+            assert st.u_load == pytest.approx(want, rel=1e-12, abs=1e-15)
+            held = st.u_load
+        else:
+            assert st.u_load == held
+        assert res.status == level
+    assert held == pytest.approx(-0.002 * p.volt_per_Nm, rel=1e-3)  # the fallback's sample

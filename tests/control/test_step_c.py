@@ -164,15 +164,15 @@ def _replay(
 def _check_offset_limit(
     py: ControlStep, xbar: np.ndarray, u: float, u_before: float, p: ThrottleParams
 ) -> bool:
-    """The applied voltage is the learned gain times u_law plus the load offset, clipped to the
-    voltages whose current (eq. 8 at the law's speed input) is within max(i_a,max, the law's own
-    current), wherever the step's u and du saturation does not bind; returns whether the clip
-    cut the voltage."""
+    """The applied voltage is the learned gain times u_law plus the load offset (0 without the
+    m_L state), clipped to the voltages whose current (eq. 8 at the law's speed input) is
+    within max(i_a,max, the law's own current), wherever the step's u and du saturation does
+    not bind; returns whether the clip cut the voltage."""
     m, w = p.motor, float(xbar[0])
     i_cap = max(p.limits.i_a_max_A, _current(p, py.u_law, w))
     lo = (m.K_v_V_s_per_rad * w - m.R_a_ohm * i_cap) / m.K_ch
     hi = (m.K_v_V_s_per_rad * w + m.R_a_ohm * i_cap) / m.K_ch
-    offset = float(py.ukf.x_si[3]) * py.ukf.volt_per_Nm if py.ukf.n == 4 else 0.0
+    offset = py.u_load  # R_a m_L^ / (K_t K_ch) as the last sample above level 0 found it
     want = py.authority.gain * py.u_law + offset
     lim = p.limits
     if abs(u) < lim.u_max_V and abs(u - u_before) < lim.du_max_V:

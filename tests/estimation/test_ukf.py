@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from etcgen.config import load_params
+from etcgen.config import ThrottleParams, load_params
 from etcgen.estimation.ukf import ThrottleUKF, ukf_model_params
 from etcgen.model.plant import ThrottlePlant
 from etcgen.model.pwa import PWAModel
@@ -113,13 +113,14 @@ def test_speed_lag_while_sliding_fast_holds_its_ratchet(theta: float, u: float) 
 
 @pytest.mark.parametrize(("theta", "u"), FAST_MOVES)
 def test_sliding_sigma_points_share_m_f_above_the_slide_speed(theta: float, u: float) -> None:
-    """With ukf.slide_omega_rad_s on, the same moves have no lag; the default lags (negative
-    mean error: omega-hat below the plate's speed)."""
+    """With ukf.slide_omega_rad_s on, the same moves have no lag for the 3-state filter; without
+    it that filter lags (negative mean error: omega-hat below the plate's speed)."""
     assert P.ukf.slide_omega_rad_s == 0.0  # off by default
-    assert _sliding_fast_error(P.replace("ukf", slide_omega_rad_s=60.0), theta, u) == (
+    p3 = P.replace("ukf", load_state=False)  # the 3-state filter (m_L takes up part of the lag)
+    assert _sliding_fast_error(p3.replace("ukf", slide_omega_rad_s=60.0), theta, u) == (
         pytest.approx(0.0, abs=1.0)
     )
-    assert abs(_sliding_fast_error(P, theta, u)) > 1.0
+    assert abs(_sliding_fast_error(p3, theta, u)) > 1.0
 
 
 @pytest.mark.parametrize(
@@ -225,6 +226,54 @@ def test_load_torque_state_converges() -> None:
         f.predict(float(u))
         plant.step(float(u), m_L=m_L)
     assert f.x_si[3] == pytest.approx(m_L, abs=0.5 * m_L)
+
+
+def _held_update(
+    p: ThrottleParams, readings: list[float]
+) -> tuple[ThrottleUKF, np.ndarray, np.ndarray]:
+    """A filter with the m_L state fed ``readings`` (each update after a prediction at rest),
+    and its estimate and covariance before the last update."""
+    f = ThrottleUKF(p, MODEL)
+    f.init(readings[0], hold_voltage(P, readings[0]))
+    for y in readings[1:-1]:
+        f.update(y)
+        f.predict(hold_voltage(P, readings[0]))
+    # m_L correlated with theta and the prediction off the reading, as in presliding (a stuck
+    # plate's prediction leaves them apart and on the reading)
+    f.P[3, 1] = f.P[1, 3] = 0.3 * np.sqrt(f.P[1, 1] * f.P[3, 3])
+    f.z[1] -= 0.02
+    z, P_prior = f.z.copy(), f.P.copy()
+    f.update(readings[-1])
+    return f, z, P_prior
+
+
+def test_load_is_held_while_the_reading_rests() -> None:
+    """After ``load_rest_samples`` unchanged readings the update leaves m_L^ where it is; the
+    other states and the whole covariance update as the Kalman update with H = theta."""
+    p = P.replace("ukf", load_state=True)
+    n = p.ukf.load_rest_samples
+    assert n >= 1
+    y = 40.04
+    f, z, Pp = _held_update(p, [y] * (n + 2))
+    assert f.z[3] == z[3]
+    model_err = p.ukf.model_error_deg + p.ukf.model_error_deg_per_rad_s * abs(z[0])
+    S = Pp[1, 1] + f.R_noise + model_err**2 + f.R_quantum
+    want_P = Pp - np.outer(Pp[:, 1], Pp[:, 1]) / S
+    want_z = z + Pp[:, 1] * (y - z[1]) / S
+    assert np.allclose(f.z[:3], want_z[:3], rtol=1e-12, atol=1e-12)
+    assert np.allclose(f.P, want_P, rtol=1e-12, atol=1e-15)
+    assert f.P[3, 3] < Pp[3, 3]
+
+
+def test_load_moves_with_a_changing_reading_or_when_never_held() -> None:
+    """A reading that changed within the last ``load_rest_samples`` samples, or the hold off
+    (0), updates m_L like every other state."""
+    p = P.replace("ukf", load_state=True)
+    n = p.ukf.load_rest_samples
+    moving = [40.04] * n + [40.15]
+    for params, readings in ((p, moving), (p.replace("ukf", load_rest_samples=0), [40.04] * 8)):
+        f, z, Pp = _held_update(params, readings)
+        assert f.z[3] != z[3] and f.P[3, 3] < Pp[3, 3]
 
 
 @pytest.mark.parametrize("omega", [0.0, 40.0, -80.0, 140.0])
