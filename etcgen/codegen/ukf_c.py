@@ -56,7 +56,7 @@ def ukf_sources(p: ThrottleParams, model: PWAModel | None = None) -> dict[str, s
         "slide_omega": f.slide_omega,
         "m_c_internal": f.m_c_internal,
         "moving_omega": f.moving_omega,
-        "load_rest_n": f.load_rest_n,
+        "load_rest_n": f.load_rest.n,
         "jitter_rel": JITTER_REL,
     }
     out = model_sources(p, model)

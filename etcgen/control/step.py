@@ -54,6 +54,7 @@ from etcgen.control.prefilter import Prefilter
 from etcgen.estimation.ukf import ThrottleUKF
 from etcgen.law.model import LawModel, c_budget
 from etcgen.law.tables import build_tables
+from etcgen.model.sensor import UnchangedReading
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, ReferenceLaw
 
@@ -95,9 +96,7 @@ class ControlStep:
         self.u_total = 0.0  # the previous applied voltage
         self.u_load = 0.0  # the load offset applied (V), as X^I last found it
         self.xbar = np.zeros(5)
-        self.rest_n = params.prefilter.rest_samples  # the rest detector (0: off)
-        self.rest_meas = 0.0  # the reading it counts [deg]
-        self.rest_count = 0  # samples that reading has stayed unchanged (capped at rest_n)
+        self.rest = UnchangedReading(params.prefilter.rest_samples)  # the rest detector (0: off)
         self.authority = AuthorityGain(params)
 
     def init(self, theta_meas_deg: float) -> None:
@@ -109,7 +108,7 @@ class ControlStep:
         self.prefilter.reset(theta_meas_deg)
         self.u_law = self.u_total = self.u_load = 0.0
         self.xbar = np.zeros(5)  # as etc_init: the offset limit reads xbar[0] on bad input
-        self.rest_meas, self.rest_count = float(np.float32(theta_meas_deg)), 0
+        self.rest.reset(theta_meas_deg)
         self.authority.reset(theta_meas_deg)
 
     def _valid(self, x: float) -> bool:
@@ -175,14 +174,7 @@ class ControlStep:
     def _rest(self, theta_meas_deg: float) -> bool:
         """The rest detector (step 3, module doc): whether the plate rests; if so the estimate
         is anchored at the reading."""
-        if self.rest_n <= 0:
-            return False
-        meas = float(np.float32(theta_meas_deg))  # the C step compares its float argument
-        if meas == self.rest_meas:
-            self.rest_count = min(self.rest_count + 1, self.rest_n)
-        else:
-            self.rest_meas, self.rest_count = meas, 0
-        if self.rest_count < self.rest_n:
+        if self.rest.n <= 0 or not self.rest.rests(theta_meas_deg):
             return False
         h = 0.5 * self.p.sensor.quantum_deg
         self.ukf.z[0] = 0.0  # omega and theta are in SI in the filter's state too

@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 
 from etcgen.config import ThrottleParams
 from etcgen.model.pwa import PWAModel
+from etcgen.model.sensor import UnchangedReading
 
 Array = NDArray[np.float64]
 
@@ -86,8 +87,7 @@ class ThrottleUKF:
         self.q_moving = (u.q_m_L_moving_Nm * s) ** 2 if self.n == 4 else 0.0
         self.moving_omega = u.moving_omega_rad_s
         #: m_L is held while the reading stays unchanged for this many samples (0: never)
-        self.load_rest_n = u.load_rest_samples if self.n == 4 else 0
-        self.rest_meas, self.rest_count = math.nan, 0
+        self.load_rest = UnchangedReading(u.load_rest_samples if self.n == 4 else 0)
         #: a sliding mean faster than this propagates every sigma point with its m_f
         #: (``_sliding_fast``)
         self.slide_omega = u.slide_omega_rad_s
@@ -118,7 +118,7 @@ class ThrottleUKF:
         self.P = self.P0.copy()
         self.u_prev = u_prev
         self.gated_run = 0
-        self.rest_meas, self.rest_count = float(np.float32(theta_meas_deg)), 0
+        self.load_rest.reset(theta_meas_deg)
 
     @property
     def x_si(self) -> Array:
@@ -248,14 +248,7 @@ class ThrottleUKF:
         update would move m_L^ by the quantisation error of the reading (the plate rests
         anywhere in its quantum) as if it were a load. Its variance updates as usual, so that
         it does not grow over a long rest and throw m_L^ at the first move."""
-        if self.load_rest_n <= 0:
-            return False
-        meas = float(np.float32(theta_meas_deg))  # the C filter compares its float argument
-        if meas == self.rest_meas:
-            self.rest_count = min(self.rest_count + 1, self.load_rest_n)
-        else:
-            self.rest_meas, self.rest_count = meas, 0
-        return self.rest_count >= self.load_rest_n
+        return self.load_rest.n > 0 and self.load_rest.rests(theta_meas_deg)
 
     def _cell_moments(self, nu: float, Sz: float) -> tuple[float, float] | None:
         """Mean shift and variance of the prior N(0, Sz) of the reading's error (theta plus

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -12,6 +13,28 @@ from etcgen.config import ThrottleParams
 def quantize(theta_deg: float, quantum_deg: float, offset_deg: float = 0.0) -> float:
     """theta_meas = q round((theta - offset)/q) + offset (round half to even, numpy's rule)."""
     return float(quantum_deg * np.round((theta_deg - offset_deg) / quantum_deg) + offset_deg)
+
+
+@dataclass
+class UnchangedReading:
+    """How many samples in a row the reading has stayed unchanged, capped at ``n`` (compared in
+    float32, as the generated C code compares its float argument)."""
+
+    n: int
+    meas: float = math.nan  # the reading it counts [deg]
+    count: int = 0
+
+    def reset(self, theta_meas_deg: float) -> None:
+        self.meas, self.count = float(np.float32(theta_meas_deg)), 0
+
+    def rests(self, theta_meas_deg: float) -> bool:
+        """Count this reading; whether it has now stayed unchanged for ``n`` samples."""
+        meas = float(np.float32(theta_meas_deg))
+        if meas == self.meas:
+            self.count = min(self.count + 1, self.n)
+        else:
+            self.meas, self.count = meas, 0
+        return self.count >= self.n
 
 
 @dataclass
