@@ -174,7 +174,7 @@ class ControlStep:
     def _rest(self, theta_meas_deg: float) -> bool:
         """The rest detector (step 3, module doc): whether the plate rests; if so the estimate
         is anchored at the reading."""
-        if self.rest.n <= 0 or not self.rest.rests(theta_meas_deg):
+        if not self.rest.rests(theta_meas_deg):
             return False
         h = 0.5 * self.p.sensor.quantum_deg
         self.ukf.z[0] = 0.0  # omega and theta are in SI in the filter's state too

@@ -248,7 +248,7 @@ class ThrottleUKF:
         update would move m_L^ by the quantisation error of the reading (the plate rests
         anywhere in its quantum) as if it were a load. Its variance updates as usual, so that
         it does not grow over a long rest and throw m_L^ at the first move."""
-        return self.load_rest.n > 0 and self.load_rest.rests(theta_meas_deg)
+        return self.load_rest.rests(theta_meas_deg)
 
     def _cell_moments(self, nu: float, Sz: float) -> tuple[float, float] | None:
         """Mean shift and variance of the prior N(0, Sz) of the reading's error (theta plus

@@ -28,7 +28,10 @@ class UnchangedReading:
         self.meas, self.count = float(np.float32(theta_meas_deg)), 0
 
     def rests(self, theta_meas_deg: float) -> bool:
-        """Count this reading; whether it has now stayed unchanged for ``n`` samples."""
+        """Count this reading; whether it has now stayed unchanged for ``n`` samples (never
+        with ``n`` <= 0: the counter is off and keeps no state)."""
+        if self.n <= 0:
+            return False
         meas = float(np.float32(theta_meas_deg))
         if meas == self.meas:
             self.count = min(self.count + 1, self.n)
