@@ -69,6 +69,13 @@ class OracleEstimator:
     def init(self, theta_meas_deg: float, u_prev: float = 0.0) -> None:
         self.k = 0
 
+    @property
+    def has_load_terms(self) -> bool:
+        return self.n == 4
+
+    def load_offset_V(self) -> float:
+        return float(self.x_si[3]) * self.volt_per_Nm if self.n == 4 else 0.0
+
     def update(self, theta_meas_deg: float) -> UpdateResult:
         self.k += 1  # one update per sample
         return UpdateResult(True, 0.0)

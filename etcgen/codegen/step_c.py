@@ -76,7 +76,6 @@ def step_sources(art: ControllerArtifact, p: ThrottleParams) -> dict[str, str]:
         "u_max": p.limits.u_max_V,
         "du_max": p.limits.du_max_V,
         "governor_deg": governor_step_deg(art),
-        "volt_per_mL": ukf.volt_per_Nm / p.design.m_f_scale,
         "k_ch": p.motor.K_ch,
         "i_max": p.limits.i_a_max_A,
         "authority_n": p.authority.rest_samples,

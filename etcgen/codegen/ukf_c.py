@@ -32,6 +32,8 @@ def ukf_sources(p: ThrottleParams, model: PWAModel | None = None) -> dict[str, s
         "param_hash": p.hash(),
         "summary": f"UKF with {f.n} states, F = DT PWA model of {len(model.dynamics)} dynamics.",
         "n": f.n,
+        "i_load": -1 if f.i_load is None else f.i_load,
+        "i_fric": -1 if f.i_fric is None else f.i_fric,
         "wm0": f.wm[0],
         "wmi": f.wm[1],
         "wc0": f.wc[0],

@@ -121,7 +121,7 @@ class ControlStep:
         xbar[0]; kept on bad input) stays within ``limits.i_a_max_A``, or within the law's own
         current where that is larger: a gain or an m_L that took up a model error must not drive
         the plant past its current."""
-        if self.ukf.n < 4 and not self.authority.enabled:
+        if not self.ukf.has_load_terms and not self.authority.enabled:
             return u_law
         u = self.authority.gain * u_law + self.u_load
         w = float(self.xbar[0])
@@ -165,8 +165,8 @@ class ControlStep:
             u_law = fallback_voltage(self.p, x[0], x[1], r_f, self.u_law)
         # the law's voltage stays within the limits by construction; the fallback's too
         self.u_law = min(max(u_law, -self.p.limits.u_max_V), self.p.limits.u_max_V)
-        if self.ukf.n == 4 and status != 0:  # X^I keeps the load offset it was entered with
-            self.u_load = float(self.ukf.x_si[3]) * self.ukf.volt_per_Nm
+        if self.ukf.has_load_terms and status != 0:  # X^I keeps the offset it was entered with
+            self.u_load = self.ukf.load_offset_V()
         # the quiet steady state holds the applied voltage, the load offset included
         u = self._apply(self.u_total if hold else self._plant_voltage(self.u_law))
         return StepResult(u, status, self.xbar.copy(), accepted, governed, hold)

@@ -1,11 +1,19 @@
 """Unscented Kalman filter for the unmeasured throttle states (paper Sec. III-C, eqs. 17-18).
 
-State (SI at the API): [omega_m, theta, m_f] and, with ``ukf.load_state``, the load torque m_L
-(a random walk, faster while the plate moves fast: ``q_m_L_moving_Nm``; it acts on the plate
-exactly like a voltage offset R_a m_L / (K_t K_ch), eq. 3 with eq. 8, so F passes it to the DT
-PWA model as a shifted input; while the reading rests, ``load_rest_samples``, the update leaves
-its mean). F is the DT PWA model, H picks theta. The measurement noise is
-the quantiser's q^2/12 plus the sensor noise. Internally the state is scaled (m_f and m_L by
+State (SI at the API): [omega_m, theta, m_f], then the load terms:
+- with ``ukf.load_state``, the load torque m_L (a random walk, faster while the plate moves fast:
+  ``q_m_L_moving_Nm``);
+- with ``ukf.friction_state``, the friction's share d_f off the model (a random walk: the
+  throttle's Coulomb friction is (1 + d_f) M_C, so its friction torque is m_f + d_f m_f).
+Together they add the torque m_L + d_f m_f to the model's, which acts on the plate exactly like
+a voltage offset R_a (m_L + d_f m_f) / (K_t K_ch) (eq. 3 with eq. 8), so F passes it to the DT
+PWA model as a shifted input, and the step compensates it (``load_offset_V``). While the reading
+rests (``load_rest_samples``) the update leaves their means. Their sigma points (the Cholesky
+columns of the load terms, last in the state, move only the load terms) differ from the central
+point only in the offset, so they are propagated by the central point's affine map instead of
+locating their own: within a cell the map is affine in the offset, and the load terms' spread is
+a small share of the torque. F is the DT PWA model, H picks theta. The measurement noise is the
+quantiser's q^2/12 plus the sensor noise. Internally the state is scaled (m_f and m_L by
 ``design.m_f_scale``, as in the synthesis) so that the covariance stays well conditioned in
 float32 as well.
 
@@ -71,35 +79,43 @@ class ThrottleUKF:
         self.p = params
         self.model = PWAModel(ukf_model_params(params)) if model is None else model
         u = params.ukf
-        self.n = 4 if u.load_state else 3
         s = params.design.m_f_scale
-        self.scale = np.array([1.0, 1.0, s, s])[: self.n]
+        #: the load terms after [omega, theta, m_f]: (name, scale, p0 std, q std), SI
+        terms = [("m_L", s, u.p0_m_L_Nm, u.q_m_L_Nm)] if u.load_state else []
+        terms += [("d_f", 1.0, u.p0_d_f, u.q_d_f)] if u.friction_state else []
+        self.n = 3 + len(terms)
+        names = [t[0] for t in terms]
+        #: index of m_L and of d_f in the state (None: not estimated)
+        self.i_load = 3 + names.index("m_L") if "m_L" in names else None
+        self.i_fric = 3 + names.index("d_f") if "d_f" in names else None
+        self.scale = np.array([1.0, 1.0, s] + [t[1] for t in terms])
         lam = u.alpha**2 * (self.n + u.kappa) - self.n
         self._c = self.n + lam  # sigma points at mean +- sqrt(c) columns of chol(P)
         self.wm = np.full(2 * self.n + 1, 1.0 / (2.0 * self._c))
         self.wc = self.wm.copy()
         self.wm[0] = lam / self._c
         self.wc[0] = lam / self._c + (1.0 - u.alpha**2 + u.beta)
-        q_std = np.array([u.q_omega_rad_s, u.q_theta_deg, u.q_m_f_Nm, u.q_m_L_Nm])[: self.n]
+        q_std = np.array([u.q_omega_rad_s, u.q_theta_deg, u.q_m_f_Nm] + [t[3] for t in terms])
         self.Q = np.diag((q_std * self.scale) ** 2)
         #: extra m_L variance per sample (internal units: (q_m_L_moving_Nm m_f_scale)^2) while
         #: |omega-hat| > moving_omega; 0 without the m_L state
-        self.q_moving = (u.q_m_L_moving_Nm * s) ** 2 if self.n == 4 else 0.0
+        self.q_moving = (u.q_m_L_moving_Nm * s) ** 2 if self.i_load is not None else 0.0
         self.moving_omega = u.moving_omega_rad_s
-        #: m_L is held while the reading stays unchanged for this many samples (0: never)
-        self.load_rest = UnchangedReading(u.load_rest_samples if self.n == 4 else 0)
+        #: the load terms are held while the reading stays unchanged for this many samples
+        #: (0: never)
+        self.load_rest = UnchangedReading(u.load_rest_samples if terms else 0)
         #: a sliding mean faster than this propagates every sigma point with its m_f
         #: (``_sliding_fast``)
         self.slide_omega = u.slide_omega_rad_s
         self.m_c_internal = params.friction.M_C_Nm * s
         self.quantised = u.quantised_update
-        p0_std = np.array([u.p0_omega_rad_s, params.sensor.quantum_deg, u.p0_m_f_Nm, u.p0_m_L_Nm])[
-            : self.n
-        ]
+        p0_std = np.array(
+            [u.p0_omega_rad_s, params.sensor.quantum_deg, u.p0_m_f_Nm] + [t[2] for t in terms]
+        )
         self.P0 = np.diag((p0_std * self.scale) ** 2)
         self.R_quantum = params.sensor.quantum_deg**2 / 12.0
         self.R_noise = params.sensor.noise_std_deg**2
-        self.volt_per_Nm = params.volt_per_Nm  # m_L acts as this voltage offset per N m
+        self.volt_per_Nm = params.volt_per_Nm  # a load torque acts as this voltage offset per N m
         self.cholesky_resets = 0
         self.cell_updates = 0  # measurement updates on the quantisation cell (diagnostics)
         self.shared_m_f_predictions = 0  # predictions with every sigma point at the mean's m_f
@@ -122,8 +138,27 @@ class ThrottleUKF:
 
     @property
     def x_si(self) -> Array:
-        """Estimate [omega_rad_s, theta_deg, m_f_Nm(, m_L_Nm)]."""
+        """Estimate [omega_rad_s, theta_deg, m_f_Nm(, m_L_Nm)(, d_f)]."""
         return self.z / self.scale
+
+    @property
+    def has_load_terms(self) -> bool:
+        """Whether the filter estimates a load torque (m_L, d_f) that the step compensates."""
+        return self.n > 3
+
+    def load_offset_V(self) -> float:
+        """The voltage that compensates the estimated load terms, R_a (m_L + d_f m_f) / (K_t K_ch)
+        (0 without them)."""
+        return float(self._offset_Nm(self.x_si[None, :])[0]) * self.volt_per_Nm
+
+    def _offset_Nm(self, X: Array) -> Array:
+        """The torque m_L + d_f m_f the load terms add, per row of the SI states X."""
+        out = np.zeros(len(X))
+        if self.i_load is not None:
+            out = out + X[:, self.i_load]
+        if self.i_fric is not None:
+            out = out + X[:, self.i_fric] * X[:, 2]
+        return out
 
     @property
     def std_si(self) -> Array:
@@ -148,15 +183,30 @@ class ThrottleUKF:
         return np.vstack([self.z, self.z + S.T, self.z - S.T])
 
     def _f(self, Z: Array, u: float) -> Array:
-        """eq. (17): the DT PWA model on every sigma point (internal coordinates)."""
+        """eq. (17): the DT PWA model on every sigma point (internal coordinates); the load
+        terms' own sigma points take the central point's map (module docstring)."""
         X = Z / self.scale
-        m_L = X[:, 3] if self.n == 4 else np.zeros(len(X))
-        offset = m_L * self.volt_per_Nm  # m_L acts as a voltage offset (eqs. 3, 8)
+        offset = self._offset_Nm(X) * self.volt_per_Nm  # a voltage offset (eqs. 3, 8)
         x4 = np.column_stack([X[:, :3], self.u_prev - offset])
-        xn, dyn = self.model.step_batch(x4, u - offset)
-        self.last_dynamics = np.asarray(dyn, dtype=np.int64)
-        out = np.column_stack([xn[:, :3], m_L]) if self.n == 4 else xn[:, :3]
-        return out * self.scale
+        located = self._located_points()
+        xn = np.empty_like(x4)
+        dyn = np.empty(len(X), dtype=np.int64)
+        xn[located], dyn[located] = self.model.step_batch(x4[located], u - offset[located])
+        shared = ~located
+        if shared.any():
+            d = self.model.dynamics[int(dyn[0])]
+            Xi = self.model.to_internal(x4[shared])
+            xn[shared] = self.model.to_si(Xi @ d.A.T + np.outer(u - offset[shared], d.B) + d.f)
+            dyn[shared] = dyn[0]
+        self.last_dynamics = dyn
+        return np.column_stack([xn[:, :3], X[:, 3:]]) * self.scale
+
+    def _located_points(self) -> NDArray[np.bool_]:
+        """Which sigma points F locates: the central one and those of [omega, theta, m_f]."""
+        located = np.zeros(2 * self.n + 1, dtype=bool)
+        located[:4] = True
+        located[self.n + 1 : self.n + 4] = True
+        return located
 
     # ---- filter steps -----------------------------------------------------------------------
     def predict(self, u: float) -> None:
@@ -198,7 +248,9 @@ class ThrottleUKF:
         if self.q_moving <= 0.0 or not abs(float(self.z[0])) > self.moving_omega:
             return self.Q
         Q = self.Q.copy()
-        Q[3, 3] += self.q_moving
+        i = self.i_load
+        assert i is not None  # q_moving > 0 only with the m_L state
+        Q[i, i] += self.q_moving
         return Q
 
     def update(self, theta_meas_deg: float) -> UpdateResult:
@@ -225,7 +277,7 @@ class ThrottleUKF:
             Sz = float(self.P[1, 1]) + self.R_noise + model_err**2
             S = Sz + self.R_quantum
         self.gated_run = 0
-        m_L = float(self.z[3]) if load_held else 0.0
+        held = self.z[3:].copy()
         C = self.P[:, 1].copy()
         cell = self._cell_moments(nu, Sz) if self.quantised else None
         if cell is None:
@@ -237,17 +289,17 @@ class ThrottleUKF:
             self.cell_updates += 1
             self.z = self.z + C * (shift / Sz)
             self.P = _sym(self.P - np.outer(C, C) * ((Sz - var) / Sz**2))
-        if load_held:  # m_L^ stays; its variance updates, so that a long rest does not build it up
-            self.z[3] = m_L
+        if load_held:  # the load terms stay; their variance updates (a long rest does not grow it)
+            self.z[3:] = held
         return UpdateResult(True, float(nis))
 
     def _load_at_rest(self, theta_meas_deg: float) -> bool:
         """Whether the reading stayed unchanged for ``ukf.load_rest_samples`` samples (counted
-        here, on every reading): then the update leaves m_L^ where it is. At rest the load and
-        the presliding friction torque act as one sum that the reading cannot split, and the
-        update would move m_L^ by the quantisation error of the reading (the plate rests
-        anywhere in its quantum) as if it were a load. Its variance updates as usual, so that
-        it does not grow over a long rest and throw m_L^ at the first move."""
+        here, on every reading): then the update leaves m_L^ and d_f^ where they are. At rest
+        the load and the presliding friction torque act as one sum that the reading cannot
+        split, and the update would move m_L^ by the quantisation error of the reading (the
+        plate rests anywhere in its quantum) as if it were a load. Their variance updates as
+        usual, so that it does not grow over a long rest and throw them at the first move."""
         return self.load_rest.rests(theta_meas_deg)
 
     def _cell_moments(self, nu: float, Sz: float) -> tuple[float, float] | None:

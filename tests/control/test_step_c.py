@@ -40,13 +40,17 @@ WEAK_PLANT = P.replace(
 HOT_PLANT = P.replace("motor", R_a_ohm=1.35 * P.motor.R_a_ohm)
 #: ... with the step's rest detector on (off in the shipped file)
 P_REST = P.replace("prefilter", rest_samples=4)
+#: ... with the friction-share state d_f beside m_L, replayed from a throttle whose friction is
+#: a quarter below the file's, so that d_f and its offset m_L + d_f m_f move
+P_FRICTION = P_LOAD.replace("ukf", friction_state=True)
+SLICK_PLANT = P.replace("friction", M_C_Nm=0.75 * P.friction.M_C_Nm)
 TOL_THETA_DEG, TOL_OMEGA, TOL_U = 1e-3, 1e-2, 1e-3
 SETTLE_STEPS = 10  # 50 ms after a discontinuity event
 MAX_EVENT_SHARE = 0.02
 
 
 #: The parameter files whose generated etc_step the tests compare with the Python step.
-STEP_PARAMS = {"shipped": P, "load": P_LOAD, "rest": P_REST}
+STEP_PARAMS = {"shipped": P, "load": P_LOAD, "rest": P_REST, "friction": P_FRICTION}
 
 
 @pytest.fixture(scope="module")
@@ -87,6 +91,17 @@ def test_c_step_with_the_load_state_equals_python_on_replay(
     assert seen["limited"] > 0  # ... and with the offset cut to the current limit
 
 
+def test_c_step_with_the_friction_state_equals_python_on_replay(
+    default_artifact: ControllerArtifact, src_dirs: dict[str, Path]
+) -> None:
+    """The friction share d_f beside m_L: the offset R_a (m_L + d_f m_f) / (K_t K_ch) that the
+    step adds, compared where it acts."""
+    seen = _replay(
+        default_artifact, src_dirs["friction"], "stairs2_above_lh", P_FRICTION, SLICK_PLANT
+    )
+    assert seen["friction"] > 100  # compared samples with |d_f^| above 5 %
+
+
 def test_c_step_learning_the_authority_equals_python_on_replay(
     default_artifact: ControllerArtifact, src_dirs: dict[str, Path]
 ) -> None:
@@ -118,7 +133,7 @@ def _replay(
     """Replay a closed-loop run of the Python step on ``plant`` through both steps (a NaN
     reading at the samples ``bad_at``); returns how many compared samples were fast moves, how
     many had the gained voltage or the load offset cut to the current limit, how many held the
-    applied voltage and how many had a learned gain."""
+    applied voltage, how many had a learned gain and how many a friction share off 0 by 5 %."""
     rec = run(StepController(artifact_step(art, params=p)), SCENARIOS[scenario], p, plant)
     meas = rec.theta_meas.copy()
     meas[list(bad_at)] = np.nan
@@ -126,12 +141,12 @@ def _replay(
     py.init(float(meas[0]))
     c.init(float(meas[0]))
     events, since_event, worst = 0, SETTLE_STEPS + 1, np.zeros(3)
-    seen = {"fast": 0, "limited": 0, "held": 0, "learned": 0}
+    seen = {"fast": 0, "limited": 0, "held": 0, "learned": 0, "friction": 0}
     for k in range(len(rec.r)):
         u_before = py.u_total
         res = py.step(float(meas[k]), float(rec.r[k]))
         limited = (
-            (py.ukf.n == 4 or py.authority.gain != 1.0)
+            (py.ukf.has_load_terms or py.authority.gain != 1.0)
             and not res.held  # the quiet steady state holds the applied voltage instead
             and _check_offset_limit(py, res.xbar, res.u_volt, u_before, p)
         )
@@ -156,6 +171,10 @@ def _replay(
         seen["limited"] += limited
         seen["held"] += res.held
         seen["learned"] += py.authority.gain != 1.0
+        i_fric = py.ukf.i_fric
+        if i_fric is not None:
+            assert c.ctx.ukf.z[i_fric] == pytest.approx(py.ukf.x_si[i_fric], abs=1e-3), k
+            seen["friction"] += abs(float(py.ukf.x_si[i_fric])) > 0.05
     assert events <= MAX_EVENT_SHARE * len(rec.r), events
     print(f"{scenario}: {len(rec.r)} steps, {events} events, worst dtheta/domega/du {worst}")
     return seen
@@ -165,14 +184,16 @@ def _check_offset_limit(
     py: ControlStep, xbar: np.ndarray, u: float, u_before: float, p: ThrottleParams
 ) -> bool:
     """The applied voltage is the learned gain times u_law plus the load offset (0 without the
-    m_L state), clipped to the voltages whose current (eq. 8 at the law's speed input) is
+    load terms), clipped to the voltages whose current (eq. 8 at the law's speed input) is
     within max(i_a,max, the law's own current), wherever the step's u and du saturation does
     not bind; returns whether the clip cut the voltage."""
     m, w = p.motor, float(xbar[0])
     i_cap = max(p.limits.i_a_max_A, _current(p, py.u_law, w))
     lo = (m.K_v_V_s_per_rad * w - m.R_a_ohm * i_cap) / m.K_ch
     hi = (m.K_v_V_s_per_rad * w + m.R_a_ohm * i_cap) / m.K_ch
-    offset = py.u_load  # R_a m_L^ / (K_t K_ch) as the last sample above level 0 found it
+    offset = (
+        py.u_load
+    )  # R_a (m_L^ + d_f^ m_f^) / (K_t K_ch) as the last sample above level 0 found it
     want = py.authority.gain * py.u_law + offset
     lim = p.limits
     if abs(u) < lim.u_max_V and abs(u - u_before) < lim.du_max_V:

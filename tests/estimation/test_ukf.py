@@ -228,6 +228,66 @@ def test_load_torque_state_converges() -> None:
     assert f.x_si[3] == pytest.approx(m_L, abs=0.5 * m_L)
 
 
+def test_friction_share_converges() -> None:
+    """With m_L and d_f on, a throttle whose friction is 25 % below the file's: a sweep that
+    slides the plate both ways tells the friction share (its torque changes sign with the
+    motion) from a load (it does not): d_f^ near -0.25 and m_L^ near 0."""
+    p = P.replace("ukf", load_state=True, friction_state=True)
+    slick = P.replace("friction", M_C_Nm=0.75 * P.friction.M_C_Nm)
+    th = 50.0
+    u0 = hold_voltage(slick, th)
+    plant = ThrottlePlant(slick)
+    plant.reset_at_rest(th, u=u0)
+    sensor = AngleSensor.from_params(P)
+    f = ThrottleUKF(p, MODEL)
+    f.init(sensor.read(th), u0)
+    assert (f.n, f.i_load, f.i_fric) == (5, 3, 4)
+    rng = np.random.default_rng(1)
+    for k in range(400):
+        u = u0 + 1.2 * np.sin(2 * np.pi * k / 80.0) + 0.05 * rng.standard_normal()
+        f.update(sensor.read(plant.theta_deg))
+        f.predict(float(u))
+        plant.step(float(u))
+    assert f.x_si[4] == pytest.approx(-0.25, abs=0.08)
+    assert abs(f.x_si[3]) <= 0.1 * P.friction.M_C_Nm
+
+
+@pytest.mark.parametrize(("load", "friction"), [(True, False), (False, True), (True, True)])
+def test_load_offset_is_the_load_terms_torque(load: bool, friction: bool) -> None:
+    """The step's offset is R_a (m_L + d_f m_f) / (K_t K_ch) of the estimate."""
+    f = ThrottleUKF(P.replace("ukf", load_state=load, friction_state=friction), MODEL)
+    f.init(40.0, 1.0)
+    m_L, d_f, m_f = 0.0004, -0.2, 0.006
+    f.z[2] = m_f * P.design.m_f_scale
+    if load:
+        f.z[f.i_load] = m_L * P.design.m_f_scale
+    if friction:
+        f.z[f.i_fric] = d_f
+    m = P.motor
+    want = m.R_a_ohm / (m.K_t_Nm_per_A * m.K_ch) * (m_L * load + d_f * m_f * friction)
+    assert f.has_load_terms and f.load_offset_V() == pytest.approx(want, rel=1e-12)
+    assert not ThrottleUKF(P, MODEL).has_load_terms
+
+
+@pytest.mark.parametrize("omega", [0.0, 40.0, -90.0])
+def test_load_terms_sigma_points_take_the_central_map(omega: float) -> None:
+    """The load terms' own sigma points move only the offset; inside the central point's cell
+    its map gives what locating them gives (the map is affine in the input)."""
+    p = P.replace("ukf", load_state=True, friction_state=True)
+    f, full = ThrottleUKF(p, MODEL), ThrottleUKF(p, MODEL)
+    full._located_points = lambda: np.ones(2 * full.n + 1, dtype=bool)  # type: ignore[method-assign]
+    for g in (f, full):
+        g.init(40.0, 1.0)
+        g.z[0] = omega
+        g.z[2] = np.sign(omega) * 1.01 * P.friction.M_C_Nm * P.design.m_f_scale
+        g.P = g.P * 1e-6  # a narrow spread: every sigma point in the central point's cell
+        g.predict(1.0)
+    assert np.array_equal(full.last_dynamics, np.full(2 * f.n + 1, full.last_dynamics[0]))
+    assert np.array_equal(f.last_dynamics, full.last_dynamics)
+    assert np.allclose(f.z, full.z, rtol=1e-9, atol=1e-12)
+    assert np.allclose(f.P, full.P, rtol=1e-7, atol=1e-15)
+
+
 def _held_update(
     p: ThrottleParams, readings: list[float]
 ) -> tuple[ThrottleUKF, np.ndarray, np.ndarray]:
@@ -247,15 +307,17 @@ def _held_update(
     return f, z, P_prior
 
 
-def test_load_is_held_while_the_reading_rests() -> None:
-    """After ``load_rest_samples`` unchanged readings the update leaves m_L^ where it is; the
-    other states and the whole covariance update as the Kalman update with H = theta."""
-    p = P.replace("ukf", load_state=True)
+@pytest.mark.parametrize("friction", [False, True])
+def test_load_is_held_while_the_reading_rests(friction: bool) -> None:
+    """After ``load_rest_samples`` unchanged readings the update leaves m_L^ (and d_f^) where
+    they are; the other states and the whole covariance update as the Kalman update with
+    H = theta."""
+    p = P.replace("ukf", load_state=True, friction_state=friction)
     n = p.ukf.load_rest_samples
     assert n >= 1
     y = 40.04
     f, z, Pp = _held_update(p, [y] * (n + 2))
-    assert f.z[3] == z[3]
+    assert np.array_equal(f.z[3:], z[3:]) and len(z) == 4 + friction
     model_err = p.ukf.model_error_deg + p.ukf.model_error_deg_per_rad_s * abs(z[0])
     S = Pp[1, 1] + f.R_noise + model_err**2 + f.R_quantum
     want_P = Pp - np.outer(Pp[:, 1], Pp[:, 1]) / S

@@ -47,11 +47,16 @@ def recorded_run(seed: int, n: int = 300) -> tuple[list[float], list[float], flo
     return meas, us, u0
 
 
-@pytest.mark.parametrize(("load_state", "options"), [(False, False), (True, False), (False, True)])
-def test_c_ukf_matches_python_on_replay(load_state: bool, options: bool, tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("load_state", "friction_state", "options"),
+    [(False, False, False), (True, False, False), (True, True, False), (False, False, True)],
+)
+def test_c_ukf_matches_python_on_replay(
+    load_state: bool, friction_state: bool, options: bool, tmp_path: Path
+) -> None:
     """Replayed measurements and voltages; ``options``: the quantised update and the shared m_f
     of fast sliding (``ukf.quantised_update``, ``ukf.slide_omega_rad_s``), off by default."""
-    p = P0.replace("ukf", load_state=load_state)
+    p = P0.replace("ukf", load_state=load_state, friction_state=friction_state)
     if options:
         p = p.replace("ukf", quantised_update=True, slide_omega_rad_s=60.0)
     ffi, lib = build(p, tmp_path)
@@ -69,13 +74,19 @@ def test_c_ukf_matches_python_on_replay(load_state: bool, options: bool, tmp_pat
         w_before = abs(float(ref.x_si[0]))  # the speed that decides the walk of this prediction
         ref.predict(u)
         lib.etc_ukf_predict(c, u)
+        assert list(c.dynamics) == ref.last_dynamics.tolist()
         if load_state:  # m_L and its variance, also where the walk widens in fast moves
             assert abs(c.z[3] / ref.scale[3] - ref.x_si[3]) <= 1e-6  # N m
             if abs(w_before - p.ukf.moving_omega_rad_s) > 0.1:  # float32 decides it alike
-                assert c.P[15] == pytest.approx(ref.P[3, 3], rel=1e-3)
+                assert c.P[3 * ref.n + 3] == pytest.approx(ref.P[3, 3], rel=1e-3)
             fast += w_before > p.ukf.moving_omega_rad_s
+        if ref.i_fric is not None:  # d_f, and the offset the step compensates
+            assert abs(c.z[ref.i_fric] - ref.x_si[ref.i_fric]) <= 1e-4
+            assert lib.etc_ukf_load_offset(c) == pytest.approx(ref.load_offset_V(), abs=1e-5)
     if load_state:
         assert fast > 10
+    if ref.i_fric is not None:  # the replay moved d_f off its start
+        assert abs(ref.x_si[ref.i_fric]) > 1e-3
     if options:  # both options acted in this replay
         assert ref.cell_updates > 50 and ref.shared_m_f_predictions > 5, (
             ref.cell_updates,

@@ -55,14 +55,17 @@ def test_every_finding_is_documented(result: dict[str, Any]) -> None:
 
 
 def test_the_optional_estimator_paths_are_documented_too(tmp_path: Path) -> None:
-    """The sources with the UKF's load state, quantised update and shared sliding m_f and the
-    step's rest detector on (code the default omits) have no undocumented finding either."""
+    """The sources with the UKF's load terms (m_L, d_f), quantised update and shared sliding m_f
+    and the step's rest detector on (code the default omits) have no undocumented finding
+    either."""
     p = load_params().replace("design", levels=2, level_cap=25, switch_subdivisions=1)
-    p = p.replace("ukf", load_state=True, quantised_update=True, slide_omega_rad_s=60.0)
+    p = p.replace("ukf", load_state=True, friction_state=True, quantised_update=True)
+    p = p.replace("ukf", slide_omega_rad_s=60.0)
     p = p.replace("prefilter", rest_samples=4)
     d = tmp_path / "etc"
     emit(synthesize(p)[0], d, "fixed", p)
     assert "cell_moments" in (d / "etc_ukf.c").read_text()
+    assert "etc_model_apply(f->dynamics[0]" in (d / "etc_ukf.c").read_text()
     assert "hold = 1" in (d / "etc_step.c").read_text()
     res = misra.write_report(d, FIRMWARE)
     assert res["ok"] and res["undocumented"] == 0, misra.summary_text(res)
