@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from etcgen.bench.metrics import step_metrics
+from etcgen.bench.random_refs import random_reference
 from etcgen.config import ThrottleParams, load_params
-from etcgen.control.step import ControlStep, artifact_step
+from etcgen.control.step import ControlStep, StepController, artifact_step
 from etcgen.model.closed_loop import run
 from etcgen.model.plant import ThrottlePlant
 from etcgen.model.scenarios import SCENARIOS, Scenario
@@ -107,3 +109,19 @@ def test_load_torque_step_is_rejected_within_100ms(
     assert np.all(np.isfinite(step.ukf.x_si))
     if r1 != r0:  # the load is observable on a moving plate (at rest friction absorbs it):
         assert 0.5 * m_L <= step.ukf.x_si[3] <= 2.0 * m_L  # its sign and size are identified
+
+
+def test_friction_share_takes_up_a_slick_throttle(default_artifact: ControllerArtifact) -> None:
+    """A throttle whose friction is a quarter below the file's, with the load terms m_L and d_f
+    on: on three seeded random references no step overshoots by more than 0.2 deg (Sec. II-A
+    demand 2 off the nominal plant), and d_f^ ends near the throttle's -0.25."""
+    slick = P.replace("friction", M_C_Nm=0.75 * P.friction.M_C_Nm)
+    p = P.replace("ukf", load_state=True, friction_state=True)
+    p = p.replace("authority", rest_samples=0).replace("prefilter", rest_samples=4)
+    for seed in (1, 2, 3):
+        step = artifact_step(default_artifact, params=p)
+        rec = run(StepController(step), random_reference(p, seed), p, slick)
+        overshoots = [round(m.overshoot_deg, 3) for m in step_metrics(rec)]
+        assert max(overshoots) <= 0.2, (seed, overshoots)
+        assert step.ukf.i_fric is not None
+        assert -0.32 <= step.ukf.x_si[step.ukf.i_fric] <= -0.18, seed
