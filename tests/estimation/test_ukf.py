@@ -208,23 +208,32 @@ def test_sustained_disagreement_is_reacquired_not_locked_out() -> None:
     assert abs(rec["th_err"][-1]) <= 0.06
 
 
-def test_load_torque_state_converges() -> None:
-    """With the m_L state on, a constant load of 20 % M_C on a moving plate is estimated."""
-    p = P.replace("ukf", load_state=True)
-    m_L = 0.2 * P.friction.M_C_Nm
+def _sweep(
+    p: ThrottleParams, plant_params: ThrottleParams, n: int, m_L: float = 0.0
+) -> ThrottleUKF:
+    """The filter of ``p`` after ``n`` samples of a slow voltage sweep around the holding voltage
+    at 50 deg, which keeps the plate of ``plant_params`` sliding both ways (load ``m_L``)."""
     th = 50.0
-    u0 = hold_voltage(P, th)
-    plant = ThrottlePlant(P)
+    u0 = hold_voltage(plant_params, th)
+    plant = ThrottlePlant(plant_params)
     plant.reset_at_rest(th, u=u0)
     sensor = AngleSensor.from_params(P)
     f = ThrottleUKF(p, MODEL)
     f.init(sensor.read(th), u0)
     rng = np.random.default_rng(1)
-    for k in range(200):  # a slow sweep keeps the plate sliding, where m_L is observable
+    for k in range(n):
         u = u0 + 1.2 * np.sin(2 * np.pi * k / 80.0) + 0.05 * rng.standard_normal()
         f.update(sensor.read(plant.theta_deg))
         f.predict(float(u))
         plant.step(float(u), m_L=m_L)
+    return f
+
+
+def test_load_torque_state_converges() -> None:
+    """With the m_L state on, a constant load of 20 % M_C on a moving plate is estimated (a
+    sliding plate is where m_L is observable)."""
+    m_L = 0.2 * P.friction.M_C_Nm
+    f = _sweep(P.replace("ukf", load_state=True), P, 200, m_L)
     assert f.x_si[3] == pytest.approx(m_L, abs=0.5 * m_L)
 
 
@@ -233,21 +242,8 @@ def test_friction_share_converges() -> None:
     slides the plate both ways tells the friction share (its torque changes sign with the
     motion) from a load (it does not): d_f^ near -0.25 and m_L^ near 0."""
     p = P.replace("ukf", load_state=True, friction_state=True)
-    slick = P.replace("friction", M_C_Nm=0.75 * P.friction.M_C_Nm)
-    th = 50.0
-    u0 = hold_voltage(slick, th)
-    plant = ThrottlePlant(slick)
-    plant.reset_at_rest(th, u=u0)
-    sensor = AngleSensor.from_params(P)
-    f = ThrottleUKF(p, MODEL)
-    f.init(sensor.read(th), u0)
+    f = _sweep(p, P.replace("friction", M_C_Nm=0.75 * P.friction.M_C_Nm), 400)
     assert (f.n, f.i_load, f.i_fric) == (5, 3, 4)
-    rng = np.random.default_rng(1)
-    for k in range(400):
-        u = u0 + 1.2 * np.sin(2 * np.pi * k / 80.0) + 0.05 * rng.standard_normal()
-        f.update(sensor.read(plant.theta_deg))
-        f.predict(float(u))
-        plant.step(float(u))
     assert f.x_si[4] == pytest.approx(-0.25, abs=0.08)
     assert abs(f.x_si[3]) <= 0.1 * P.friction.M_C_Nm
 
