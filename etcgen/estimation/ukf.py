@@ -89,6 +89,11 @@ class ThrottleUKF:
         self.i_load = 3 + names.index("m_L") if "m_L" in names else None
         self.i_fric = 3 + names.index("d_f") if "d_f" in names else None
         self.scale = np.array([1.0, 1.0, s] + [t[1] for t in terms])
+        #: the sigma points F locates: the central one and those of [omega, theta, m_f]; the
+        #: load terms' own points take the central point's map (module docstring)
+        self.located = np.zeros(2 * self.n + 1, dtype=bool)
+        self.located[:4] = True
+        self.located[self.n + 1 : self.n + 4] = True
         lam = u.alpha**2 * (self.n + u.kappa) - self.n
         self._c = self.n + lam  # sigma points at mean +- sqrt(c) columns of chol(P)
         self.wm = np.full(2 * self.n + 1, 1.0 / (2.0 * self._c))
@@ -188,7 +193,7 @@ class ThrottleUKF:
         X = Z / self.scale
         offset = self._offset_Nm(X) * self.volt_per_Nm  # a voltage offset (eqs. 3, 8)
         x4 = np.column_stack([X[:, :3], self.u_prev - offset])
-        located = self._located_points()
+        located = self.located
         xn = np.empty_like(x4)
         dyn = np.empty(len(X), dtype=np.int64)
         xn[located], dyn[located] = self.model.step_batch(x4[located], u - offset[located])
@@ -200,13 +205,6 @@ class ThrottleUKF:
             dyn[shared] = dyn[0]
         self.last_dynamics = dyn
         return np.column_stack([xn[:, :3], X[:, 3:]]) * self.scale
-
-    def _located_points(self) -> NDArray[np.bool_]:
-        """Which sigma points F locates: the central one and those of [omega, theta, m_f]."""
-        located = np.zeros(2 * self.n + 1, dtype=bool)
-        located[:4] = True
-        located[self.n + 1 : self.n + 4] = True
-        return located
 
     # ---- filter steps -----------------------------------------------------------------------
     def predict(self, u: float) -> None:

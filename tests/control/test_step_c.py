@@ -191,9 +191,8 @@ def _check_offset_limit(
     i_cap = max(p.limits.i_a_max_A, _current(p, py.u_law, w))
     lo = (m.K_v_V_s_per_rad * w - m.R_a_ohm * i_cap) / m.K_ch
     hi = (m.K_v_V_s_per_rad * w + m.R_a_ohm * i_cap) / m.K_ch
-    offset = (
-        py.u_load
-    )  # R_a (m_L^ + d_f^ m_f^) / (K_t K_ch) as the last sample above level 0 found it
+    # R_a (m_L^ + d_f^ m_f^) / (K_t K_ch) as the last sample above level 0 found it
+    offset = py.u_load
     want = py.authority.gain * py.u_law + offset
     lim = p.limits
     if abs(u) < lim.u_max_V and abs(u - u_before) < lim.du_max_V:

@@ -271,7 +271,7 @@ def test_load_terms_sigma_points_take_the_central_map(omega: float) -> None:
     its map gives what locating them gives (the map is affine in the input)."""
     p = P.replace("ukf", load_state=True, friction_state=True)
     f, full = ThrottleUKF(p, MODEL), ThrottleUKF(p, MODEL)
-    full._located_points = lambda: np.ones(2 * full.n + 1, dtype=bool)  # type: ignore[method-assign]
+    full.located = np.ones(2 * full.n + 1, dtype=bool)
     for g in (f, full):
         g.init(40.0, 1.0)
         g.z[0] = omega
