@@ -20,7 +20,9 @@ from etcgen.law.tables import (
     KIND_LOWER,
     KIND_UPPER,
     PACKED_C_WIDTH,
+    SH_MAX,
     LawTables,
+    row_header_bytes,
 )
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.law import BAD_INPUT, OUTSIDE
@@ -47,6 +49,7 @@ class CTable:
     values: list[int] | list[float]
     inner: int  # row length of a 2-D table, 0 for 1-D
     comment: str
+    per_line: int = 12  # entries per line of a 1-D table's initialiser
 
     @property
     def dims(self) -> str:
@@ -90,10 +93,6 @@ def _signed(name: str, values: Any, bits: int, comment: str, inner: int = 0) -> 
     lim = 2 ** (bits - 1)
     if int(v.min()) < -lim or int(v.max()) >= lim:
         raise ValueError(f"{name}: entries exceed {bits} bits")
-    if bits == 24:  # little-endian two's complement byte triplets, one byte of padding
-        u = (v % 2**24).astype(np.int64)
-        b = np.column_stack([u & 0xFF, (u >> 8) & 0xFF, (u >> 16) & 0xFF]).ravel()
-        return CTable(name, "uint8_t", [*b.tolist(), 0], 0, comment + " (int24, LE, padded)")
     return CTable(name, _CTYPES[(True, bits // 8)], v.tolist(), inner, comment)
 
 
@@ -110,33 +109,100 @@ def _kind_code(kind: Any) -> Any:
     return np.where(k == KIND_UPPER, 1, np.where(k == KIND_LOWER, 2, 0))
 
 
+#: etc_hp starts with this many pad bytes: record h is etc_hp[LEAD + h stride ..], and the C
+#: law reads its fields through rec = &etc_hp[h stride] at offsets >= LEAD, where gcc merges a
+#: field's byte loads into one load (it does not for the byte rec[0] itself).
+LEAD = 1
+
+
+@dataclass(frozen=True)
+class RowRecord:
+    """The byte layout of one hyperplane's record in etc_hp (fixed point, little-endian
+    fields; offsets from the record's first byte): the header at 0, then the W columns,
+    32-bit ones first and 24-bit ones last (a 24-bit field is read with a 4-byte load, so a
+    pad byte follows the last record)."""
+
+    c_width: int
+    stride: int  # bytes per record
+    k_offset: int  # k, then kind << 6 | sh (unpacked header only)
+    cols: tuple[tuple[int, int], ...]  # per W column j: (offset, bits)
+
+    @property
+    def packed(self) -> bool:
+        """C, k, the kind and the du shift in one 32-bit word (``PACKED_FIELDS``)."""
+        return self.c_width == PACKED_C_WIDTH
+
+
+#: The packed header word (20-bit C), low bits first: C 20 | k 5 | kind 2 | sh 5 bits.
+PACKED_FIELDS = {"c": (0, 20), "k": (20, 5), "kind": (25, 2), "sh": (27, 5)}
+
+
+def row_record(widths: tuple[int, ...], c_width: int) -> RowRecord:
+    """The record layout of fixed-point rows with these column and constant widths."""
+    head = row_header_bytes(c_width)
+    order = sorted(range(len(widths)), key=lambda j: {32: 0, 16: 1, 24: 2}[widths[j]])
+    cols: dict[int, tuple[int, int]] = {}
+    at = head
+    for j in order:
+        cols[j] = (at, widths[j])
+        at += widths[j] // 8
+    return RowRecord(c_width, at, c_width // 8, tuple(cols[j] for j in range(len(widths))))
+
+
+def _le_bytes(values: Any, bits: int) -> Any:
+    """(n, bits / 8) little-endian two's complement bytes of values."""
+    u = np.asarray(values, dtype=np.int64) % (1 << bits)
+    return np.stack([(u >> (8 * i)) & 0xFF for i in range(bits // 8)], axis=1)
+
+
+def row_record_table(t: LawTables) -> tuple[RowRecord, CTable]:
+    """The fixed-point rows as one byte table of records (``row_record``), one per line."""
+    f = t.fixed
+    assert f is not None
+    if f.sh.size and int(f.sh.max()) > SH_MAX:  # etc_polytope's int32 factor 2^sh
+        raise ValueError(f"a du shift exceeds {SH_MAX}")  # pragma: no cover
+    kind = _kind_code(t.forms.kind)
+    rec = row_record(f.widths, f.c_width)
+    n = f.W.shape[0]
+    out = np.zeros((n, rec.stride), dtype=np.int64)
+    lim = 2 ** (f.c_width - 1)
+    if f.C.size and (int(f.C.min()) < -lim or int(f.C.max()) >= lim):
+        raise ValueError(f"C exceeds {f.c_width} bits")  # pragma: no cover
+    if rec.packed:
+        fields = {"c": f.C % (1 << 20), "k": f.k, "kind": kind, "sh": f.sh}
+        word = np.zeros(n, dtype=np.int64)
+        for name, (lsb, nbits) in PACKED_FIELDS.items():
+            v = np.asarray(fields[name], dtype=np.int64)
+            if v.size and int(v.max()) >> nbits:
+                raise ValueError(f"{name} exceeds its {nbits} bits")  # pragma: no cover
+            word |= v << lsb
+        out[:, 0:4] = _le_bytes(word, 32)
+        comment = "C 20 | k 5 | kind 2 | sh 5 bits (low first)"
+    else:
+        out[:, 0 : rec.k_offset] = _le_bytes(f.C, f.c_width)
+        out[:, rec.k_offset] = f.k
+        out[:, rec.k_offset + 1] = f.sh + (kind << KIND_SHIFT)
+        comment = f"C ({f.c_width}-bit), k, kind << {KIND_SHIFT} | sh"
+    for j, (off, bits) in enumerate(rec.cols):
+        lim = 2 ** (bits - 1)
+        if int(f.W[:, j].min(initial=0)) < -lim or int(f.W[:, j].max(initial=0)) >= lim:
+            raise ValueError(f"W_{j} exceeds {bits} bits")  # pragma: no cover
+        out[:, off : off + bits // 8] = _le_bytes(f.W[:, j], bits)
+        comment += f", W_{j} {bits}-bit at {off}"
+    values = [*([0] * LEAD), *out.ravel().tolist(), 0]
+    comment = (
+        f"a pad byte, then per hyperplane {rec.stride} bytes, little-endian: {comment}; "
+        "V = sum W q + C 2^k, du bound = V >> sh (floor: upper kind 1, ceil: lower 2; 0 state); "
+        "a pad byte"
+    )
+    return rec, CTable("etc_hp", "uint8_t", values, 0, comment, per_line=rec.stride)
+
+
 def row_tables(t: LawTables) -> list[CTable]:
-    """The hyperplane tables (fixed: W columns, C, k, kind | sh; float: h, c, kind)."""
+    """The hyperplane tables (fixed: the record table ``etc_hp``; float: h, c, kind)."""
     kind = _kind_code(t.forms.kind)
     if t.fixed is not None:
-        f = t.fixed
-        if f.sh.size and int(f.sh.max()) >= 1 << KIND_SHIFT:
-            raise ValueError("a du shift does not fit its 6 bits")  # pragma: no cover
-        cols = [
-            _signed(f"etc_hp_w{j}", f.W[:, j], f.widths[j], f"W_{j}, {f.widths[j]}-bit")
-            for j in range(f.W.shape[1])
-        ]
-        if f.c_width == PACKED_C_WIDTH:
-            k = f.k.astype(np.int64)
-            word = ((f.C & 0xFFFFF) << 12) | (k << 7) | (kind << 5) | f.sh
-            comment = "C (20-bit) << 12 | k << 7 | kind << 5 | sh: V = sum W q + C 2^k"
-            return [*cols, _unsigned("etc_hp_ck", word, comment, ctype="uint32_t")]
-        return [
-            *cols,
-            _signed("etc_hp_c", f.C, f.c_width, f"C, {f.c_width}-bit"),
-            _unsigned("etc_hp_k", f.k, "V = sum W q + C 2^k", ctype="uint8_t"),
-            _unsigned(
-                "etc_hp_ksh",
-                f.sh + (kind << KIND_SHIFT),
-                "kind << 6 | sh: du bound = V >> sh (floor: upper 1, ceil: lower 2; 0 state)",
-                ctype="uint8_t",
-            ),
-        ]
+        return [row_record_table(t)[1]]
     assert t.floats is not None
     return [
         _floats("etc_hp_h", t.floats.h, "beta = c + h.x (x SI)", 5),
@@ -251,8 +317,14 @@ def _context(
         **_work_context(t, work_budget),
     }
     if t.fixed is not None:
+        rec = row_record(t.fixed.widths, t.fixed.c_width)
         ctx["widths"] = list(t.fixed.widths)
         ctx["c_width"] = t.fixed.c_width
+        ctx["hp_stride"] = rec.stride
+        ctx["hp_cols"] = [[LEAD + off, bits] for off, bits in rec.cols]
+        ctx["hp_c_offset"] = LEAD
+        ctx["hp_k_offset"] = LEAD + rec.k_offset
+        ctx["packed"] = {name: list(v) for name, v in PACKED_FIELDS.items()}
     return ctx
 
 

@@ -33,9 +33,10 @@ with k, the kind and the du shift) and the exponents s, k <= K_MAX give the int6
     V = sum_j W_j q_j + C 2^k,    V / 2^s ~ beta_tightened(x),
 
 with W_j = round(h_j 2^-e_j 2^s). A state row holds iff V >= 0; an upper (lower) row gives the
-du bound floor(V / 2^(s - e_u)) (ceil) in the common du quantum 2^-e_u (e_u is lowered, by at most
-DU_EXP_DROP_MAX bits, when a du row needs s < e_u). The accumulation never
-overflows: ``encode_fixed`` checks sum_j |W_j| max|q_j| + |C| 2^k < 2^62 for every row.
+du bound floor(V / 2^sh) (ceil), sh = s - e_u <= SH_MAX, in the common du quantum 2^-e_u (e_u is
+lowered, by at most DU_EXP_DROP_MAX bits, when a du row needs s < e_u; a du row's s is lowered to
+e_u + SH_MAX where it would be larger). The accumulation never overflows: ``encode_fixed`` checks
+sum_j |W_j| max|q_j| + |C| 2^k < 2^62 for every row.
 
 **Tightening** (the proof of conservativeness, per row, in row-normalised internal units). The
 C law evaluates a row only after the box test of a polytope that uses it, so q lies in the row's
@@ -122,6 +123,9 @@ AGREEMENT_SAMPLES_PER_REGION = 5
 AGREEMENT_SEED = 11
 #: Per-row exponent used when a row has no state coefficient (a pure du bound).
 S_NO_COEF = 40
+#: The largest du shift sh = s - e_u: the C law compares a bound B (int32) with V as the
+#: product B 2^sh of two int32 factors, so 2^sh must be an int32.
+SH_MAX = 30
 #: |V| bound of the int64 accumulation (leaves a factor 2 of headroom to INT64_MAX).
 ACC_LIMIT = 2**62
 #: C 2^k is computed as the 32 x 32 -> 64-bit product C * (int32)2^k: k <= 30.
@@ -341,6 +345,13 @@ def encode_fixed(
     e_u = min(du_exp, int(s[du].min())) if du.any() else du_exp
     if e_u < du_exp - DU_EXP_DROP_MAX:
         return None
+    fine = du & (s > e_u + SH_MAX)
+    if fine.any():  # coarser rows: W and C 2^k shrink, so the bounds above still hold
+        s = np.where(fine, e_u + SH_MAX, s)
+        enc = _encode_at(forms, quant, w, c0, s, c_width, rng)
+        over = (_acc_bound(enc[0], enc[1], enc[2], quant.qmax) >= ACC_LIMIT) | (enc[2] > K_MAX)
+        if over.any():  # pragma: no cover - lowering s halves every magnitude
+            raise LawTablesError("int64 accumulation bound or k <= K_MAX lost by the shift cap")
     W, C, k, tau = enc
     sh = np.where(du, s - e_u, 0)
     return FixedRows(widths, c_width, W, C, k, sh.astype(np.int64), s, tau, e_u)

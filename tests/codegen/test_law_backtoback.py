@@ -21,7 +21,7 @@ from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, LawResult
 from etcgen.verification.checks import Verifier
 
-from .conftest import Emitted, assert_refines_reference
+from .conftest import Emitted, _emitted, assert_refines_reference
 
 #: Uniform in-set states whose C level may differ from the reference's (share). The law is
 #: tightened by up to TIGHTENING_BUDGET_FRACTION of the target margin; a state that close to
@@ -65,6 +65,36 @@ def test_c_equals_bit_exact_model(law: Emitted, states: dict[str, np.ndarray]) -
         for i, name in enumerate(CATEGORIES)
     }
     assert same.all(), f"{law.numeric}: C == model per category {counts}"
+
+
+@pytest.mark.parametrize(
+    ("widths", "c_width"), [((32, 32, 32, 32, 32), 32), ((24, 24, 16, 32, 24), 24)]
+)
+def test_every_row_layout_equals_the_model(
+    small_artifact: ControllerArtifact,
+    states: dict[str, np.ndarray],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    widths: tuple[int, ...],
+    c_width: int,
+) -> None:
+    """The record fields of the layouts the small law does not choose (int32 and int24
+    constants, every coefficient width) are read as the model reads its integers."""
+    from etcgen.law import tables as law_tables
+
+    encode = law_tables.encode_fixed
+
+    def only(forms, quant, du_exp, budget, q_range=None):  # type: ignore[no-untyped-def]
+        enc = encode(forms, quant, du_exp, widths, c_width, q_range)
+        assert enc is not None
+        yield enc
+
+    monkeypatch.setattr(law_tables, "fixed_candidates", only)
+    monkeypatch.setattr(law_tables, "_BUILT", {})
+    em = _emitted(small_artifact, tmp_path, "fixed")
+    assert em.tables.fixed is not None and em.tables.fixed.c_width == c_width
+    X, _ = _all(states)
+    assert _same(em.c_law(X), em.model(X)).all()
 
 
 def _c_budgeted(

@@ -74,14 +74,15 @@ def test_the_optional_estimator_paths_are_documented_too(tmp_path: Path) -> None
 def test_no_undocumented_required_finding_in_generated_code(result: dict[str, Any]) -> None:
     assert result["by_category"]["generated"]["mandatory"] == 0
     assert result["undocumented_required_in_generated"] == 0
-    # the reviewed required-rule deviations: the example's printf, the int24 load of the law
+    # the reviewed required-rule deviations: the example's printf (the only one in the generated
+    # code), the memcpy of the firmware's frame buffers
     rules = misra.rules()
     required = {
         rule
         for rule in result["by_rule"]
         if rules.get(rule, {}).get("category") in ("mandatory", "required")
     }
-    assert result["required_in_generated"] <= 2 and required <= {"21.6", "21.15"}
+    assert result["required_in_generated"] <= 1 and required <= {"21.6", "21.15"}
 
 
 def test_the_report_lists_each_finding(sources: Path, result: dict[str, Any]) -> None:
