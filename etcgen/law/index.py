@@ -484,7 +484,7 @@ class LawCosts:
 #: non-negative least squares; the fixed part (not a work unit) is raised above the fit so that
 #: the costs bound every measured call.
 DEFAULT_COSTS = LawCosts(
-    fixed=352, sets=64, nodes=20, candidates=29, coords=11, box_pass=62, rows=58
+    fixed=369, sets=61, nodes=20, candidates=23, coords=8, box_pass=53, rows=58
 )
 
 

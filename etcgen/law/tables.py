@@ -291,7 +291,7 @@ class FixedRows:
 class RowRanges:
     """Per row, the centre and half-width (q units, per column) of the q at which the C law can
     evaluate it: the union of the boxes of the polytopes that use the row, since a polytope's
-    rows are tested only after its box test passed (``etc_box_ok``)."""
+    rows are tested only after its box test passed (``etc_best``, ``etc_in_xi``)."""
 
     centre: Array  # (n, 5)
     half: Array  # (n, 5)
