@@ -36,6 +36,29 @@ def _synthesis_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
+def _mcu_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--mcu",
+        metavar="NAME",
+        default=None,
+        help="size the law to this part's flash (etcgen/data/mcu_profiles.toml): sets "
+        "design.law_flash_kib",
+    )
+
+
+def _for_mcu(args: argparse.Namespace, p: ThrottleParams) -> ThrottleParams:
+    """``p`` with the law's flash budget of ``--mcu`` (unchanged without it)."""
+    if getattr(args, "mcu", None) is None:
+        return p
+    from etcgen.codegen.mcu import McuError, profile
+
+    try:
+        kib = profile(args.mcu).law_flash_kib
+    except McuError as exc:
+        raise ConfigError(f"--mcu: {exc}") from exc
+    return p.replace("design", law_flash_kib=kib)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="etcgen", description=__doc__)
     ap.add_argument("--version", action="version", version=f"etcgen {__version__}")
@@ -58,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--scheduler", metavar="ADDRESS", default=None, help="dask.distributed scheduler address"
     )
     s.add_argument("--levels", type=int, default=None, help="override design.levels")
+    _mcu_option(s)
     s.add_argument("--plot", metavar="DIR", default=None, help="cuts through X^I..X^N (Fig. 8)")
     s.add_argument("--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=cmd_synth)
@@ -81,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="also the verification kit in DIR/tests: back-to-back vectors, C runner, coverage",
     )
     _synthesis_options(e)
+    _mcu_option(e)
     e.set_defaults(func=cmd_emit)
 
     c = sub.add_parser("check", help="flash, RAM and time budget of emitted sources on an MCU")
@@ -235,6 +260,7 @@ def cmd_synth(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
 
     if args.levels is not None:
         p = p.replace("design", levels=args.levels)
+    p = _for_mcu(args, p)
     ctx, is_dask = _executor(args)
     with ctx as ex:
         executor = ex.get_executor() if is_dask else ex
@@ -261,6 +287,9 @@ def cmd_emit(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     from etcgen.synthesis.controller import cached_synthesis
     from etcgen.synthesis.progress import Progress
 
+    if args.controller and args.mcu:
+        raise ConfigError("--mcu sizes the synthesis: give it without --controller")
+    p = _for_mcu(args, p)
     if args.controller:
         path = Path(args.controller)
         if not path.exists():
@@ -454,6 +483,24 @@ def cmd_pil(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     return out
 
 
+#: The law's tables of its search index (the rest are the regions' rows, boxes and starts).
+INDEX_TABLES = ("etc_node_", "etc_leaf_")
+
+
+def _law_parts(law: int, tables: dict[str, int] | None) -> dict[str, int]:
+    """The law's flash (``law`` bytes of etc_law's object) by part: the regions' tables, the
+    index and the search code, where the manifest gives the tables' bytes."""
+    if not tables:
+        return {"law (tables and search)": law}
+    index = sum(b for name, b in tables.items() if name.startswith(INDEX_TABLES))
+    regions = sum(tables.values()) - index
+    return {
+        "law: regions' tables": regions,
+        "law: index": index,
+        "law: search code": law - regions - index,
+    }
+
+
 def cmd_check(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     from etcgen.codegen.cross import CrossToolsMissingError, cortex_m4_footprint
     from etcgen.codegen.mcu import McuError, check, check_text, profile
@@ -464,11 +511,15 @@ def cmd_check(args: argparse.Namespace, p: ThrottleParams) -> dict[str, Any]:
     except (McuError, CrossToolsMissingError, FileNotFoundError) as exc:
         raise ConfigError(str(exc)) from exc
     law = sum(f for k, (f, _) in fp.per_file.items() if k.startswith("etc_law"))
-    parts = {"law (tables and search)": law, "rest of the controller": fp.flash_bytes - law}
-    res = check(prof, fp.flash_bytes, fp.ram_bytes, _instructions(args.instructions), parts)
     man = Path(args.sources) / "manifest.json"
-    if man.exists():  # the complete law search's bound, from the index (etcgen emit)
-        sb = json.loads(man.read_text()).get("index", {}).get("static_bound", {})
+    manifest = json.loads(man.read_text()) if man.exists() else {}
+    parts = {
+        **_law_parts(law, manifest.get("tables")),
+        "rest of the controller": fp.flash_bytes - law,
+    }
+    res = check(prof, fp.flash_bytes, fp.ram_bytes, _instructions(args.instructions), parts)
+    if manifest:  # the complete law search's bound, from the index (etcgen emit)
+        sb = manifest.get("index", {}).get("static_bound", {})
         if "instructions" in sb:
             res["static_bounds"] = {"etc_law (complete search)": int(sb["instructions"])}
             res["ms"] = {k: 1e3 * prof.seconds(v) for k, v in res["static_bounds"].items()}

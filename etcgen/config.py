@@ -135,6 +135,7 @@ class Design:
     switch_subdivisions: int = _num(1, 8, "sub-intervals per sample")
     target_margin: float = _num(0.0, 0.1, "internal units (deg, rad/s, V, scaled N m)")
     level_cap: int = _num(1, 100000, "regions per level")
+    law_flash_kib: int = _num(1, 2**22, "KiB")
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,8 @@ SLOW_FIXTURES = frozenset({"default_artifact", "states"})
 #: Tests (node-id prefixes) that take more than about ten seconds of CPU on their own: a
 #: synthesis on a process pool or a dask cluster, the CLI's full runs, the DT-vs-CT validation
 #: classes, MISRA and fuzzing campaigns, a second model or kit build for a determinism check,
-#: the identification of a log, the hyperplane trees of the small law.
+#: the identification of a log, the hyperplane trees of the small law, syntheses under a flash
+#: budget.
 SLOW_TESTS = (
     "tests/synthesis/test_artifact.py::test_same_artifact_on_a_dask_cluster",
     "tests/synthesis/test_artifact.py::test_same_artifact_on_a_process_pool",
@@ -40,6 +41,8 @@ SLOW_TESTS = (
     "tests/kit/test_backtoback_kit.py::test_emit_with_tests_is_deterministic_and_traceable",
     "tests/identify/test_fit.py::test_identify_fits_a_small_log_and_writes_a_file_every_command_accepts",
     "tests/codegen/test_law_tree.py::",
+    "tests/codegen/test_flash_budget.py::test_a_binding_budget_keeps_fewer_regions_and_the_tables_fit",
+    "tests/test_cli.py::test_synth_flash_budget_too_small",
 )
 
 

@@ -92,6 +92,15 @@ def test_synth_infeasible_current_limit(tmp_path: Path, capsys: pytest.CaptureFi
     assert not list(tmp_path.glob("controller-*"))  # nothing half-written
 
 
+def test_synth_flash_budget_too_small(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tiny_config(tmp_path, law_flash_kib=4)
+    assert main(["synth", "--config", str(cfg), "--cache", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "design.law_flash_kib = 4 KiB (4096 bytes) cannot hold X^I" in err
+    assert "bytes; allowed: at least" in err
+    assert not list(tmp_path.glob("controller-*"))  # nothing half-written
+
+
 def test_verify_missing_controller(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["verify", "--controller", str(tmp_path / "none.npz")]) == 2
     assert "no such file" in capsys.readouterr().err

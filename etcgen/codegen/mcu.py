@@ -16,6 +16,9 @@ from typing import Any
 
 #: Worst-case time of one controller step (s).
 BUDGET_S = 0.4e-3
+#: Flash kept beside the law's tables for the rest of the controller (the step, the UKF, the DT
+#: model's tables and the law's code), KiB; `etcgen check` measures what they take.
+CONTROLLER_REST_KIB = 32
 _FIELDS = ("part", "core", "clock_hz", "flash_kib", "sram_kib", "cpi", "cpi_note")
 
 
@@ -40,6 +43,19 @@ class McuProfile:
     def controller_flash_bytes(self) -> int:
         """Flash the controller (law and the rest) may take: the part's less the reserve."""
         return self.flash_bytes - self.reserve_bytes
+
+    @property
+    def law_flash_kib(self) -> int:
+        """Flash the law's tables may take (``design.law_flash_kib`` of ``--mcu``): the
+        controller's flash less CONTROLLER_REST_KIB."""
+        kib = self.controller_flash_bytes // 1024 - CONTROLLER_REST_KIB
+        if kib < 1:
+            raise McuError(
+                f"MCU profile [{self.name}]: flash_kib less reserve_kib leaves "
+                f"{self.controller_flash_bytes // 1024} KiB, not more than the "
+                f"{CONTROLLER_REST_KIB} KiB the controller needs beside the law"
+            )
+        return kib
 
     def seconds(self, instructions: int) -> float:
         """Time of ``instructions`` at the assumed CPI."""

@@ -133,6 +133,7 @@ def emit(
     p = _params(art, params)
     t = build_tables(art, numeric)
     files, layout = law_sources(art, t, with_step=True, work_budget=p.firmware.law_work_budget)
+    flash_budget = _check_flash(art, sum(x.bytes for x in layout))
     files.update(ukf_sources(p))
     files.update(step_sources(art, p))
     files["main.c"] = render(
@@ -145,12 +146,27 @@ def emit(
     manifest = law_manifest(art, t, layout, files)
     manifest["step_param_hash"] = p.hash()  # the UKF / step / prefilter / firmware parameters
     manifest["work_budget"] = c_budget(p.firmware.law_work_budget)
+    manifest["flash_budget_bytes"] = flash_budget
     if test_section is not None:
         manifest["tests"] = test_section
     files[MANIFEST] = json.dumps(manifest, indent=1, sort_keys=True) + "\n"
     write_files(Path(out_dir), files)
     _remove_stale(Path(out_dir), keep_tests=tests)
     return manifest
+
+
+def _check_flash(art: ControllerArtifact, table_bytes: int) -> int:
+    """The flash budget the artifact was synthesised for (bytes), which the law's tables must
+    not exceed."""
+    kib = art.meta["params"]["design"]["law_flash_kib"]
+    budget = int(kib) * 1024
+    if table_bytes > budget:
+        raise ValueError(
+            f"the law's tables take {table_bytes} bytes, more than design.law_flash_kib = "
+            f"{kib} KiB ({budget} bytes) the artifact was synthesised for: synthesise with a "
+            f"smaller design.law_flash_kib or design.level_cap"
+        )
+    return budget
 
 
 def _remove_stale(out: Path, keep_tests: bool) -> None:
@@ -174,7 +190,12 @@ def footprint_text(manifest: dict[str, Any]) -> str:
         f"controller {m['artifact_sha256'][:16]} (params {m['param_hash']}), {m['numeric']}: "
         f"{m['levels']} levels, {m['regions']} regions, {m['hyperplanes']} hyperplanes, "
         f"{m['row_refs']} row references",
-        f"law tables: {m['table_bytes']} bytes ({m['table_bytes'] / 1024:.1f} KiB)",
+        f"law tables: {m['table_bytes']} bytes ({m['table_bytes'] / 1024:.1f} KiB)"
+        + (
+            f" of the flash budget {m['flash_budget_bytes']} (design.law_flash_kib)"
+            if "flash_budget_bytes" in m
+            else ""
+        ),
     ]
     for name, nbytes in sorted(m["tables"].items(), key=lambda kv: -kv[1]):
         lines.append(f"  {name:<16} {nbytes:>9} B")

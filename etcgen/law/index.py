@@ -801,6 +801,19 @@ def shared_bound(index: LawIndex, costs: LawCosts = DEFAULT_COSTS) -> dict[str, 
     }
 
 
+#: Bytes of the index per list entry (uint16 polytope number), per list start (uint16, one per
+#: set and leaf) and per node (threshold int32, children 2 x int16, axis uint8).
+ENTRY_BYTES, START_BYTES, NODE_BYTES = 2, 2, 9
+
+
+def index_bytes(index: LawIndex) -> int:
+    """Flash of the index's tables (nodes, list starts and list entries), from above."""
+    g = index.sets[0]
+    entries = sum(int(x.leaf_items.size) for x in index.sets)
+    starts = len(index.sets) * (g.n_leaves + 1)
+    return ENTRY_BYTES * entries + START_BYTES * starts + NODE_BYTES * int(g.axis.size)
+
+
 def tree_depths(g: TreeSet) -> IntArray:
     """Nodes descended to reach every leaf."""
     out = np.zeros(g.n_leaves, dtype=np.int64)

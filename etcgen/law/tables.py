@@ -850,15 +850,24 @@ def point_location(
     t: LawTables, art: ControllerArtifact, costs: LawCosts | None = None
 ) -> LawIndex:
     """The index of the tables with the shared point-location tree (``index.shared_tree``),
-    its lists pruned to the polytopes that meet their cell (LPs on the artifact's polytopes)."""
-    from etcgen.law.index import DEFAULT_COSTS, pruned_shared, shared_tree
+    its lists pruned to the polytopes that meet their cell (LPs on the artifact's polytopes).
+    The index is held to the synthesis' flash allowance (``footprint.INDEX_BYTES`` per
+    polytope): a tree whose pruned tables exceed it is grown again with fewer leaves."""
+    from etcgen.law.index import DEFAULT_COSTS, MAX_LEAVES, index_bytes, pruned_shared, shared_tree
+    from etcgen.synthesis.footprint import INDEX_BYTES
 
     c = DEFAULT_COSTS if costs is None else costs
     pr = poly_rows(t)
     R, P = t.regions, t.index.xi_box.shape[0]
     items = [np.arange(R, R + P, dtype=np.int64)] + [g.items for g in t.index.sets[1:]]
     names = [g.name for g in t.index.sets]
-    sets, bound = shared_tree(pr, items, names, c, R)
-    grown = dataclasses.replace(t.index, sets=sets, leaf_bound=bound)
     polys = ([art.region(k) for k in range(art.n_regions)], art.xi_pieces())
-    return pruned_shared(grown, pr, polys, t.quant, c)
+    allowance, leaves = INDEX_BYTES * (R + P), MAX_LEAVES
+    while True:
+        sets, bound = shared_tree(pr, items, names, c, R, max_leaves=leaves)
+        grown = dataclasses.replace(t.index, sets=sets, leaf_bound=bound)
+        index = pruned_shared(grown, pr, polys, t.quant, c)
+        size, n = index_bytes(index), index.sets[0].n_leaves
+        if size <= allowance or n <= 1:
+            return index
+        leaves = max(1, min(n - 1, int(n * allowance / size)))

@@ -84,6 +84,11 @@ def synthesize(
         "lps": int(lp_count() - lp0 + tasks.REMOTE_LPS - rlp0),
         "invariant": xi.stats,
         "levels": [lev.stats for lev in L.levels],
+        "flash": {
+            "budget_bytes": int(L.stats["flash_budget_bytes"]),
+            "xi_bytes": int(L.stats["flash_xi_bytes"]),
+            "estimate_bytes": int(L.stats["flash_bytes"]),
+        },
     }
     return art, log
 

@@ -17,7 +17,9 @@ per level z, a small union of EXACT pieces instead:
    weighted REST_WEIGHT). hits[k, p] is exact inside an outer box of candidate k (bound
    propagation, no LP). Candidates are chosen by a lazy greedy cover of the pool, gain
    divided by (1 + SWITCH_PENALTY x switches) to prefer plans with fewer dynamics switches,
-   up to ``cap`` per level, PROJ_BATCH at a time.
+   up to ``cap`` per level, PROJ_BATCH at a time, and while the level's tables fit its share
+   of the law's flash budget ``design.law_flash_kib`` (``footprint.LawFootprint``: X^I first,
+   then the bytes left in equal shares over the levels still to come).
 4. Each chosen H is projected exactly (Fourier-Motzkin of du); its projection is kept. A
    projection is not covered by the lower levels and the kept ones: the pool state that
    selected it lies in it and outside them (a point witness, so no ``covers`` LPs).
@@ -42,6 +44,7 @@ from numpy.typing import NDArray
 
 from etcgen.geometry import Polytope, PolytopeUnion, lp_count, propagate_box
 from etcgen.synthesis.augmented import I_UP, NXB, AugmentedSystem
+from etcgen.synthesis.footprint import FlashBudgetError, LawFootprint
 from etcgen.synthesis.invariant import MIN_PIECE_RADIUS, InvariantSet
 from etcgen.synthesis.progress import Progress
 from etcgen.synthesis.tasks import chunks, hits_task, pre_task, project_task, run_tasks
@@ -424,8 +427,12 @@ def next_level(
     seed: int = 0,
     executor: Executor | None = None,
     progress: Progress | None = None,
+    flash: LawFootprint | None = None,
+    flash_share: int | None = None,
 ) -> Level:
-    """Level z from the pieces of level z-1 (``targets``) and all lower pieces (``lower``)."""
+    """Level z from the pieces of level z-1 (``targets``) and all lower pieces (``lower``).
+    ``flash``: the law's tables so far, to which the kept H sets are added while the level's
+    bytes stay within ``flash_share`` (the greedy order stops at the first that does not fit)."""
     t0, lp0 = time.perf_counter(), lp_count()
     rng = np.random.default_rng((seed, z))
     pairs = reachable_pairs(aug, boxes, targets)
@@ -444,9 +451,9 @@ def next_level(
     left = np.ones(pool.shape[0], dtype=bool)
     kept: list[Candidate] = []
     kept_R: list[Polytope] = []
-    n_proj = 0
+    n_proj, level_bytes, flash_full, refused = 0, 0, False, 0
     tick = None if progress is None else progress.stage("projections", cap, z)
-    while len(kept) < cap:
+    while len(kept) < cap and not flash_full:
         batch = _greedy_batch(hits, weight, left, heap, penalty, min_gain, PROJ_BATCH)
         if not batch:
             break
@@ -460,8 +467,15 @@ def next_level(
             inside = R.contains_points(pool, MEMBER_TOL)
             if not (left & inside).any():  # R adds no sampled state: covered as samples see
                 continue
+            Hk = Polytope(HA, Hb)
+            if flash is not None and flash_share is not None:
+                need = flash.cost(Hk)
+                if level_bytes + need > flash_share:
+                    flash_full, refused = True, need
+                    break
+                level_bytes += flash.add(Hk)
             left &= ~inside
-            cands[k].H = Polytope(HA, Hb)
+            cands[k].H = Hk
             kept.append(cands[k])
             kept_R.append(R)
             if tick is not None:
@@ -474,6 +488,10 @@ def next_level(
         "pool": float(pool.shape[0]),
         "projections": float(n_proj),
         "kept": float(len(kept)),
+        "flash_bytes": float(level_bytes),
+        "flash_share": float(flash_share if flash_share is not None else 0),
+        "flash_full": float(flash_full),
+        "flash_need": float(refused),
         "capped_loss": float(lost.sum() / max(1, reach.sum())),
         "capped_loss_rest": float((lost & is_rest).sum() / max(1, (reach & is_rest).sum())),
         "seconds_pre": t_pre,
@@ -506,16 +524,51 @@ def levels(
     out = Levels(aug, XI, [])
     targets = XI.pieces
     sw, dyn = [0] * len(targets), [-1] * len(targets)
+    flash = invariant_footprint(aug, XI)
+    xi_bytes = flash.bytes
     for z in range(1, n_levels + 1):
         lower = out.union(z - 1)
-        lev = next_level(aug, boxes, targets, sw, dyn, lower, z, cap, seed, executor, progress)
+        share = flash.left // (n_levels - z + 1)  # equal shares, the unused carried upward
+        lev = next_level(
+            aug, boxes, targets, sw, dyn, lower, z, cap, seed, executor, progress, flash, share
+        )
         if progress is not None:
             progress.level_done(z, lev.stats)
+        if z == 1 and not lev.H and lev.stats["flash_full"]:
+            raise FlashBudgetError(
+                f"design.law_flash_kib = {aug.params.design.law_flash_kib} KiB "
+                f"({flash.budget} bytes) holds X^I ({xi_bytes} bytes) but no region of level 1: "
+                f"its first region needs {xi_bytes + lev.stats['flash_need']:.0f} bytes in all"
+            )
         if not lev.H:
             break
         out.levels.append(lev)
         targets, sw, dyn = lev.pieces, lev.switches, [i for i, _ in lev.H]
         if time.perf_counter() - t0 > time_budget_s:
             break
-    out.stats = {"seconds": time.perf_counter() - t0, "lps": float(lp_count() - lp0)}
+    out.stats = {
+        "seconds": time.perf_counter() - t0,
+        "lps": float(lp_count() - lp0),
+        "flash_budget_bytes": float(flash.budget),
+        "flash_xi_bytes": float(xi_bytes),
+        "flash_bytes": float(flash.bytes),
+    }
     return out
+
+
+def invariant_footprint(aug: AugmentedSystem, XI: InvariantSet) -> LawFootprint:
+    """The law's tables of X^I alone (its pieces and the level-0 H sets the artifact keeps),
+    against the budget ``design.law_flash_kib``; a budget they exceed is an error."""
+    kib = aug.params.design.law_flash_kib
+    flash = LawFootprint(kib * 1024)
+    for piece in XI.pieces:
+        flash.add(piece, xi=True)
+    for k in XI.certificate:
+        flash.add(XI.H0[k][1].minimal())
+    if flash.left < 0:
+        raise FlashBudgetError(
+            f"design.law_flash_kib = {kib} KiB ({flash.budget} bytes) cannot hold X^I: its "
+            f"pieces and level-0 sets alone need {flash.bytes} bytes; allowed: at least "
+            f"{-(-flash.bytes // 1024)} KiB and room for level 1"
+        )
+    return flash

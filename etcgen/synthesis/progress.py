@@ -37,7 +37,9 @@ class Progress:
         if self.enabled:
             tqdm.write(
                 f"level {z}: {int(stats['kept'])} regions of {int(stats['candidates'])} "
-                f"candidates, {stats['seconds']:.1f} s, sampled loss {stats['capped_loss']:.4f}",
+                f"candidates, {stats['seconds']:.1f} s, sampled loss {stats['capped_loss']:.4f}, "
+                f"{stats.get('flash_bytes', 0):.0f} of its {stats.get('flash_share', 0):.0f} "
+                f"bytes of flash" + (" (full)" if stats.get("flash_full") else ""),
                 file=sys.stderr,
             )
 

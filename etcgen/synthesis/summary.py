@@ -37,6 +37,15 @@ def synthesis_summary(art: ControllerArtifact, path: Path, reused: bool) -> dict
         out["lps"] = L["lps"]
         out["polytopes_per_level"] = [int(s["kept"]) for s in L["levels"]]
         out["sampled_loss_per_level"] = [s["capped_loss"] for s in L["levels"]]
+        if "flash" in L:  # logs written before the law had a flash budget lack it
+            out["flash"] = {
+                **L["flash"],
+                "bytes_per_level": [int(s["flash_bytes"]) for s in L["levels"]],
+                "share_per_level": [int(s["flash_share"]) for s in L["levels"]],
+                "flash_bound_levels": [
+                    z for z, s in enumerate(L["levels"], 1) if s.get("flash_full")
+                ],
+            }
     return out
 
 
@@ -51,4 +60,15 @@ def format_synthesis(out: dict[str, Any]) -> str:
     ]
     if "seconds" in out:
         lines.append(f"  {out['seconds']['total']:.1f} s, {out['lps']} LPs")
+    if "sampled_loss_per_level" in out:
+        loss = ", ".join(f"{x:.3f}" for x in out["sampled_loss_per_level"])
+        lines.append(f"  sampled capped loss per level (1..N) {loss}")
+    if "flash" in out:
+        f = out["flash"]
+        full = f["flash_bound_levels"]
+        lines.append(
+            f"  law tables (estimate) {f['estimate_bytes']} of {f['budget_bytes']} bytes: X^I "
+            f"{f['xi_bytes']}, per level {f['bytes_per_level']}; "
+            + (f"the flash share ended level(s) {full}" if full else "no level ended by flash")
+        )
     return "\n".join(lines)
