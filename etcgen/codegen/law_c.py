@@ -69,6 +69,17 @@ class CTable:
         return self.elem_bytes * len(self.values)
 
 
+def _check_bits(name: str, values: Any, bits: int, signed: bool = True) -> None:
+    """Raise ValueError naming the first entry of ``values`` that a ``bits``-bit integer
+    (two's complement if ``signed``) cannot hold, with the range it must lie in."""
+    v = np.asarray(values, dtype=np.int64).ravel()
+    lo, hi = (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if signed else (0, (1 << bits) - 1)
+    bad = v[(v < lo) | (v > hi)]
+    if bad.size:
+        kind = "signed" if signed else "unsigned"
+        raise ValueError(f"{name}: {int(bad[0])} does not fit {bits} bits ({kind}: {lo} .. {hi})")
+
+
 def _unsigned(
     name: str, values: Any, comment: str, inner: int = 0, ctype: str | None = None
 ) -> CTable:
@@ -80,8 +91,7 @@ def _unsigned(
         raise ValueError(f"{name}: negative entries in an unsigned table")
     nb = 1 if top < 2**8 else 2 if top < 2**16 else 4
     if ctype is not None:  # a fixed type (a C function takes the table as a parameter)
-        if top >= 2 ** (8 * {"uint8_t": 1, "uint16_t": 2, "uint32_t": 4}[ctype]):
-            raise ValueError(f"{name}: entries exceed {ctype}")
+        _check_bits(name, v, 8 * {"uint8_t": 1, "uint16_t": 2, "uint32_t": 4}[ctype], signed=False)
         return CTable(name, ctype, v.tolist(), inner, comment)
     return CTable(name, _CTYPES[(False, nb)], v.tolist(), inner, comment)
 
@@ -90,9 +100,7 @@ def _signed(name: str, values: Any, bits: int, comment: str, inner: int = 0) -> 
     v = np.asarray(values, dtype=np.int64).ravel()
     if v.size == 0:
         v = np.zeros(max(inner, 1), dtype=np.int64)
-    lim = 2 ** (bits - 1)
-    if int(v.min()) < -lim or int(v.max()) >= lim:
-        raise ValueError(f"{name}: entries exceed {bits} bits")
+    _check_bits(name, v, bits)
     return CTable(name, _CTYPES[(True, bits // 8)], v.tolist(), inner, comment)
 
 
@@ -165,16 +173,13 @@ def row_record_table(t: LawTables) -> tuple[RowRecord, CTable]:
     rec = row_record(f.widths, f.c_width)
     n = f.W.shape[0]
     out = np.zeros((n, rec.stride), dtype=np.int64)
-    lim = 2 ** (f.c_width - 1)
-    if f.C.size and (int(f.C.min()) < -lim or int(f.C.max()) >= lim):
-        raise ValueError(f"C exceeds {f.c_width} bits")  # pragma: no cover
+    _check_bits("etc_hp C", f.C, f.c_width)
     if rec.packed:
         fields = {"c": f.C % (1 << 20), "k": f.k, "kind": kind, "sh": f.sh}
         word = np.zeros(n, dtype=np.int64)
         for name, (lsb, nbits) in PACKED_FIELDS.items():
             v = np.asarray(fields[name], dtype=np.int64)
-            if v.size and int(v.max()) >> nbits:
-                raise ValueError(f"{name} exceeds its {nbits} bits")  # pragma: no cover
+            _check_bits(f"etc_hp {name}", v, nbits, signed=False)
             word |= v << lsb
         out[:, 0:4] = _le_bytes(word, 32)
         comment = "C 20 | k 5 | kind 2 | sh 5 bits (low first)"
@@ -184,9 +189,7 @@ def row_record_table(t: LawTables) -> tuple[RowRecord, CTable]:
         out[:, rec.k_offset + 1] = f.sh + (kind << KIND_SHIFT)
         comment = f"C ({f.c_width}-bit), k, kind << {KIND_SHIFT} | sh"
     for j, (off, bits) in enumerate(rec.cols):
-        lim = 2 ** (bits - 1)
-        if int(f.W[:, j].min(initial=0)) < -lim or int(f.W[:, j].max(initial=0)) >= lim:
-            raise ValueError(f"W_{j} exceeds {bits} bits")  # pragma: no cover
+        _check_bits(f"etc_hp W_{j}", f.W[:, j], bits)
         out[:, off : off + bits // 8] = _le_bytes(f.W[:, j], bits)
         comment += f", W_{j} {bits}-bit at {off}"
     values = [*([0] * LEAD), *out.ravel().tolist(), 0]

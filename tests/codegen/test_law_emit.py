@@ -3,6 +3,7 @@ arm-none-eabi-gcc, a manifest that matches the files and the artifact."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -11,12 +12,14 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from etcgen import __version__
+from etcgen.codegen.law_c import row_record_table
 from etcgen.config import load_params
 from etcgen.kit.emit import MANIFEST, emit, footprint_text
-from etcgen.law.tables import LawTablesError
+from etcgen.law.tables import PACKED_C_WIDTH, LawTablesError
 from etcgen.synthesis.artifact import ControllerArtifact
 from tests.conftest import small_params
 
@@ -162,3 +165,30 @@ def test_emit_errors(small_artifact: ControllerArtifact, tmp_path: Path) -> None
     with pytest.raises(ValueError, match="differ from the artifact's"):
         emit(small_artifact, tmp_path / "x", params=load_params())
     assert not (tmp_path / "x").exists()
+
+
+def test_a_record_field_out_of_its_width_is_named(fixed_law: Emitted) -> None:
+    """A row's coefficient, constant or packed header field that its width cannot hold stops
+    the layout with the field, the value and the range it must lie in."""
+    t = fixed_law.tables
+    f = t.fixed
+    assert f is not None
+    row_record_table(t)  # the shipped fields fit
+
+    def fails(message: str, **fields: np.ndarray) -> None:
+        bad = dataclasses.replace(t, fixed=dataclasses.replace(f, **fields))
+        with pytest.raises(ValueError, match=re.escape(message)):
+            row_record_table(bad)
+
+    bits, top = f.widths[0], 1 << (f.widths[0] - 1)
+    W = f.W.copy()
+    W[0, 0] = top
+    fails(f"etc_hp W_0: {top} does not fit {bits} bits (signed: {-top} .. {top - 1})", W=W)
+    bits, top = f.c_width, 1 << (f.c_width - 1)
+    C = f.C.copy()
+    C[-1] = -top - 1
+    fails(f"etc_hp C: {-top - 1} does not fit {bits} bits (signed: {-top} .. {top - 1})", C=C)
+    assert f.c_width == PACKED_C_WIDTH  # the small law packs k, the kind and sh with C
+    k = f.k.copy()
+    k[0] = 32
+    fails("etc_hp k: 32 does not fit 5 bits (unsigned: 0 .. 31)", k=k)
