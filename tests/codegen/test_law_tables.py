@@ -4,17 +4,25 @@ the artifact's float rows with slack >= STRICT_DELTA, within the synthesis targe
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 
 from etcgen.law.tables import (
+    ACC_LIMIT,
+    K_MAX,
     KIND_LOWER,
     KIND_STATE,
     KIND_UPPER,
+    SH_MAX,
     STRICT_DELTA,
     LawTablesError,
+    Quantizer,
     build_tables,
+    du_exponent,
+    encode_fixed,
+    row_forms,
 )
 from etcgen.synthesis.artifact import ControllerArtifact
 
@@ -130,3 +138,76 @@ def test_quantiser(fixed_law: Emitted, small_artifact: ControllerArtifact) -> No
     assert q.trunc[1] == 0.0 and q.trunc[4] == 0.0  # theta, r >= 8 deg: exact quantisation
     good, _, Q = q.quantize(np.array([[0.0, 50.0, 0.0, 0.0, 50.0], [np.nan, 50, 0, 0, 50]]))
     assert good.tolist() == [True, False] and Q[0, 1] == Q[0, 4]
+
+
+def test_a_du_row_finer_than_the_shift_allows_is_reencoded_at_sh_max() -> None:
+    """A du row whose coefficients are so small that its exponent s would put the du shift
+    s - e_u above SH_MAX is encoded again at s = e_u + SH_MAX: its bound still satisfies the
+    float row with slack >= STRICT_DELTA and stays within its tightening of the exact bound,
+    the accumulation stays within ACC_LIMIT, and the other rows keep their encoding."""
+    e = 27  # q_j = trunc(x_j 2^27) on the box [-1, 1]^5 (SI = internal units)
+    one = np.ones(5)
+    quant = Quantizer(
+        lo=-one.astype(np.float32),
+        hi=one.astype(np.float32),
+        exp=np.full(5, e, dtype=np.int64),
+        zero=np.zeros(5, dtype=np.int64),
+        qmax=np.full(5, 2**e, dtype=np.int64),
+        trunc=one.copy(),
+        xmax=one.copy(),
+        scale=one.copy(),
+    )
+    du_max = 1.0
+    du_exp = du_exponent(du_max)
+
+    def row(g: list[float], a: float, b: float) -> list[float]:
+        v = np.array([*g, a, b])
+        return list(v / np.linalg.norm(v[:6]))
+
+    tiny = 2.0**-24  # |w| ~ 2^-51 per LSB of q: a 16-bit W fills its width only at s = 65
+    rows = np.array(
+        [
+            row([0.5, -0.2, 0.1, 0.3, -0.1], 0.8, 0.1),  # an ordinary upper row
+            row([tiny, -0.5 * tiny, 0.0, 0.0, 0.0], 1.0, 0.05),  # upper, too fine
+            row([-tiny, 0.0, 0.7 * tiny, 0.0, 0.0], -1.0, 0.05),  # lower, too fine
+        ]
+    )
+    forms = row_forms(rows, np.ones(5), du_max)
+    assert forms.kind.tolist() == [KIND_UPPER, KIND_UPPER, KIND_LOWER]
+    widths, c_width = (16,) * 5, 32
+    enc = encode_fixed(forms, quant, du_exp, widths, c_width)
+    assert enc is not None and enc.du_exp == du_exp
+    # the branch's condition on these inputs: the largest s at which the fine rows' W fit 16
+    # bits, taken down to the encoder's 62 (where their C 2^k still fits the accumulation),
+    # lies more than SH_MAX above e_u
+    w = np.abs(forms.h) * 2.0**-e
+    s_free = [min(62, math.floor(math.log2((2**15 - 1) / w[i].max()))) for i in (1, 2)]
+    assert min(s_free) - du_exp > SH_MAX
+    assert enc.sh.tolist()[1:] == [SH_MAX, SH_MAX] and enc.sh.max() <= SH_MAX
+    assert enc.s.tolist()[1:] == [du_exp + SH_MAX] * 2
+    assert np.all(np.abs(enc.W[1:]).max(axis=1) > 0)  # the re-encoded W still carry the rows
+    assert np.all(enc.k <= K_MAX)
+    acc = np.abs(enc.W).astype(float) @ quant.qmax + np.abs(enc.C) * np.ldexp(1.0, enc.k)
+    assert np.all(acc < ACC_LIMIT)
+    alone = encode_fixed(forms.take(np.array([0])), quant, du_exp, widths, c_width)
+    assert alone is not None
+    for name in ("W", "C", "k", "sh", "s"):
+        assert np.array_equal(getattr(alone, name)[0], getattr(enc, name)[0]), name
+    # the integer bounds (V = sum W q + C 2^k, floor / ceil of V / 2^sh, in quanta 2^-e_u)
+    # against the float rows on the box's corners and random states
+    rng = np.random.default_rng(3)
+    corners = np.array([[(i >> j) & 1 for j in range(5)] for i in range(32)]) * 2.0 - 1.0
+    X = np.vstack([corners, rng.uniform(-1.0, 1.0, (300, 5))]).astype(np.float32)
+    Q = np.trunc(X.astype(float) * 2.0**e).astype(np.int64)
+    for h in range(3):
+        g, a, b = rows[h, :5], rows[h, 5], rows[h, 6]
+        tau = float(enc.tightening[h])
+        quantum = 2.0 ** (int(enc.k[h]) - int(enc.s[h])) + 2.0**-du_exp
+        for x, q in zip(X.astype(float), Q, strict=True):
+            V = int(enc.W[h] @ q) + (int(enc.C[h]) << int(enc.k[h]))
+            sh = int(enc.sh[h])
+            bound = (V >> sh) if a > 0 else -((-V) >> sh)
+            du = bound * 2.0**-du_exp
+            slack = b - g @ x - a * du
+            assert slack >= STRICT_DELTA * (1 - 1e-6), (h, x)
+            assert slack / abs(a) <= 2 * tau / abs(a) + quantum + 1e-9, (h, x)
