@@ -45,7 +45,9 @@ class Emitted:
         return LawResult(out, lev, reg)
 
 
-def _emitted(art: ControllerArtifact, d: Path, numeric: str) -> Emitted:
+def emitted_law(art: ControllerArtifact, d: Path, numeric: str) -> Emitted:
+    """The law of ``art`` emitted into ``d`` (``numeric`` rows), its tables, its bit-exact model
+    at the emitted work budget and its C built and bound with cffi."""
     manifest = emit(art, d, numeric)
     t = build_tables(art, numeric)
     so = build_shared([d / "etc_law.c"], [d], f"etc_law_{numeric}")
@@ -57,14 +59,14 @@ def _emitted(art: ControllerArtifact, d: Path, numeric: str) -> Emitted:
 def fixed_law(
     small_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory
 ) -> Emitted:
-    return _emitted(small_artifact, tmp_path_factory.mktemp("law_fixed"), "fixed")
+    return emitted_law(small_artifact, tmp_path_factory.mktemp("law_fixed"), "fixed")
 
 
 @pytest.fixture(scope="session")
 def float_law(
     small_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory
 ) -> Emitted:
-    return _emitted(small_artifact, tmp_path_factory.mktemp("law_float"), "float")
+    return emitted_law(small_artifact, tmp_path_factory.mktemp("law_float"), "float")
 
 
 @pytest.fixture(scope="session")

@@ -10,7 +10,7 @@ import pytest
 from etcgen.law.vectors import CATEGORIES, law_states
 from etcgen.synthesis.artifact import ControllerArtifact
 
-from .conftest import Emitted, _emitted, assert_refines_reference
+from .conftest import Emitted, assert_refines_reference, emitted_law
 
 LEVEL_DIFF_SHARE = 0.001  # on uniform in-set states
 #: Uniform in-set states whose search the default work budget (firmware.law_work_budget) stops
@@ -22,7 +22,7 @@ BUDGET_LOSS_SHARE = 0.005
 def default_law(
     default_artifact: ControllerArtifact, tmp_path_factory: pytest.TempPathFactory
 ) -> Emitted:
-    return _emitted(default_artifact, tmp_path_factory.mktemp("default_law"), "fixed")
+    return emitted_law(default_artifact, tmp_path_factory.mktemp("default_law"), "fixed")
 
 
 @pytest.fixture(scope="module")

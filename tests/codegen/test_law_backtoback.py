@@ -21,7 +21,7 @@ from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, LawResult
 from etcgen.verification.checks import Verifier
 
-from .conftest import Emitted, _emitted, assert_refines_reference
+from .conftest import Emitted, assert_refines_reference, emitted_law
 
 #: Uniform in-set states whose C level may differ from the reference's (share). The law is
 #: tightened by up to TIGHTENING_BUDGET_FRACTION of the target margin; a state that close to
@@ -91,7 +91,7 @@ def test_every_row_layout_equals_the_model(
 
     monkeypatch.setattr(law_tables, "fixed_candidates", only)
     monkeypatch.setattr(law_tables, "_BUILT", {})
-    em = _emitted(small_artifact, tmp_path, "fixed")
+    em = emitted_law(small_artifact, tmp_path, "fixed")
     assert em.tables.fixed is not None and em.tables.fixed.c_width == c_width
     X, _ = _all(states)
     assert _same(em.c_law(X), em.model(X)).all()
