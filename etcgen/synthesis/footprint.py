@@ -6,9 +6,9 @@ references, one own/shared bit per row, a box and two table starts per polytope,
 search index's leaf lists. ``LawFootprint`` counts these while the synthesis runs, with the
 rows deduplicated exactly as the law's row store does (equal (A, b) rows, X^I rows with a zero
 du column), so that the bytes of a candidate polytope are known before it is kept. The row
-record and the index are priced at the default fixed-point layout and a per-polytope share of
-the index, which the emitted index is held to; ``etcgen emit`` measures the real tables and stops
-if they exceed the budget (a wider fixed-point layout than the default).
+record is priced at the 24-bit-constant layout and the index at a per-polytope share, which the
+emitted index is held to; ``etcgen emit`` measures the real tables and stops if they exceed the
+budget (rows that need a wider fixed-point layout).
 """
 
 from __future__ import annotations
@@ -21,9 +21,10 @@ from numpy.typing import NDArray
 from etcgen.config import ConfigError
 from etcgen.geometry import Polytope
 
-#: A row record: the header word (constant, exponent, kind, shift) and the five coefficients
-#: of the default layout (16/24/16/16/24 bits).
-ROW_BYTES = 16
+#: A row record: its header (constant, exponent, kind, shift) and the five coefficients
+#: (16/24/16/16/24 bits), with the 24-bit constant (17 bytes; the packed 20-bit constant takes
+#: 16). A law whose rows need a wider layout is stopped by ``etcgen emit``.
+ROW_BYTES = 17
 #: A reference to a row an earlier polytope stored (uint16 hyperplane number).
 REF_BYTES = 2
 #: Per polytope: its uint16 box over the six search coordinates and its two table starts.
@@ -57,17 +58,19 @@ class LawFootprint:
         rows = np.column_stack([A, b]).astype(np.float64)
         return [r.tobytes() for r in rows]
 
+    def _price(self, P: Polytope, xi: bool) -> tuple[list[bytes], set[bytes], int]:
+        """(row keys of ``P``, those not stored yet, bytes that keeping ``P`` adds)."""
+        keys = self._keys(P.A, P.b, xi)
+        fresh = set(keys) - self.rows
+        return keys, fresh, self._bytes(len(fresh), len(keys), len(keys) - len(fresh))
+
     def cost(self, P: Polytope, xi: bool = False) -> int:
         """Bytes that keeping ``P`` (an H set over (xbar, du), or an X^I piece) adds."""
-        keys = self._keys(P.A, P.b, xi)
-        new = len(set(keys) - self.rows)
-        return self._bytes(new, len(keys), len(keys) - new)
+        return self._price(P, xi)[2]
 
     def add(self, P: Polytope, xi: bool = False) -> int:
         """Keep ``P``; returns the bytes it added."""
-        keys = self._keys(P.A, P.b, xi)
-        fresh = set(keys) - self.rows
-        added = self._bytes(len(fresh), len(keys), len(keys) - len(fresh))
+        keys, fresh, added = self._price(P, xi)
         self.rows |= fresh
         self.refs += len(keys)
         self.shared += len(keys) - len(fresh)

@@ -42,10 +42,11 @@ def test_the_estimate_bounds_the_emitted_tables(
     small_artifact: ControllerArtifact, fixed_law: Emitted
 ) -> None:
     """The synthesis prices a law's tables from above; all it adds is its allowance for the
-    index (rows, references and boxes are counted as emit writes them)."""
+    index and a byte per row for the wider layout (rows, references and boxes are counted as
+    emit writes them)."""
     real = fixed_law.manifest["table_bytes"]
     fp = estimate(small_artifact)
-    assert real <= fp.bytes <= real + INDEX_BYTES * fp.polytopes
+    assert real <= fp.bytes <= real + INDEX_BYTES * fp.polytopes + len(fp.rows)
     assert len(fp.rows) >= fixed_law.manifest["hyperplanes"]
     tables = fixed_law.manifest["tables"]
     real_index = sum(b for name, b in tables.items() if name.startswith(("etc_node", "etc_leaf")))
