@@ -12,12 +12,18 @@ certified over each leaf cell:
 * index flash (list entries, leaf starts, nodes) and the law's table bytes;
 * for the shipped structure, complete searches of N states (uniform in every level, near
   facets inside and outside, outside the covered set) priced by the bit-exact model: median,
-  99th percentile and maximum, and the share the work budget of the parameter file truncates.
+  99th percentile and maximum, and the share the work budget of the parameter file truncates;
+* with ``--targets``, per work target the tree whose lists are chosen within it
+  (``etcgen.law.sampled.targeted_index``): its static bound, flash and build time, and on
+  held-out states the share at the full law's level and the share left outside, overall and
+  at the worst level.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import time
 
 import numpy as np
 import results  # benchmarks/results.py: --results writes docs/results.md
@@ -34,10 +40,14 @@ from etcgen.law.index import (
     tree_depths,
 )
 from etcgen.law.model import LawModel, c_budget
+from etcgen.law.sampled import held_out_loss, targeted_index
 from etcgen.law.tables import LawTables, build_tables, poly_rows, quantizer
 from etcgen.law.vectors import facet_states, outside_states, uniform_states
-from etcgen.synthesis.artifact import load
+from etcgen.synthesis.artifact import ControllerArtifact, load
 from etcgen.synthesis.controller import cache_path, cached_synthesis
+
+#: Flash and leaves the chosen lists may take (the index's allowance of the default profile).
+CHOSEN_MAX_BYTES, CHOSEN_MAX_LEAVES = 256 * 1024, 12000
 
 
 def per_set_bound(t: LawTables, coarse: LawIndex) -> tuple[int, int]:
@@ -65,6 +75,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--controller", default=None)
     ap.add_argument("--states", type=int, default=2000, help="states per kind")
+    ap.add_argument(
+        "--targets", default="", help="comma-separated work targets (instructions per call)"
+    )
     args = ap.parse_args()
     p = load_params()
     art = load(args.controller) if args.controller else None
@@ -111,6 +124,27 @@ def main() -> None:
             f"  {name:<10} n {X.shape[0]:>6}  median {np.median(ins):>8.0f}  p99 "
             f"{np.percentile(ins, 99):>8.0f}  max {ins.max():>7}  truncated {tr.mean():.2%}"
         )
+    for target in [int(x) for x in args.targets.split(",") if x]:
+        chosen_lists(t, art, target)
+
+
+def chosen_lists(t: LawTables, art: ControllerArtifact, target: int) -> None:
+    """One line per work target: the chosen lists' tree, its bound and its measured loss."""
+    from etcgen.law.index import index_bytes
+
+    t0 = time.perf_counter()
+    ix = targeted_index(t, art, target, CHOSEN_MAX_BYTES, CHOSEN_MAX_LEAVES)
+    built = time.perf_counter() - t0
+    tc = dataclasses.replace(t, index=ix)
+    loss = held_out_loss(tc, art)
+    worst = min(loss["per_level"].items(), key=lambda kv: kv[1]["level_equal"])
+    print(
+        f"chosen lists, target {target}: static bound {static_bound(tc)['instructions']}, "
+        f"{ix.sets[0].n_leaves} leaves, {ix.stats()['entries']} entries, {index_bytes(ix)} B, "
+        f"built in {built:.0f} s; held-out {loss['states']} states: level equal "
+        f"{loss['level_equal']:.2%}, outside {loss['outside']:.2%}; worst level {worst[0]}: "
+        f"equal {worst[1]['level_equal']:.2%}, outside {worst[1]['outside']:.2%}"
+    )
 
 
 if __name__ == "__main__":

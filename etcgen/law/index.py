@@ -135,6 +135,10 @@ class LawIndex:
     qmax: IntArray  # |q_j| <= qmax_j for every good input
     ranges: IntArray | None = None  # (R + P, NP, 2) p ranges, regions then X^I pieces
     leaf_bound: IntArray | None = None  # per leaf of the shared tree: its lists' work at most
+    #: None: every list holds every polytope meeting its cell (the law is the full law); else
+    #: the lists were chosen within a work target, and this holds the target and the loss
+    #: against the full law measured on held-out states (``etcgen.law.sampled``)
+    chosen: dict[str, Any] | None = None
 
     def stats(self) -> dict[str, Any]:
         """Tree figures and the static worst case of one complete search (``shared_bound``):
@@ -151,6 +155,8 @@ class LawIndex:
             "leaves": g.n_leaves,
             "max_depth": bound["max_depth"],
             "entries": int(sum(s["entries"] for s in per)),
+            "lists": "complete" if self.chosen is None else "chosen",
+            **({} if self.chosen is None else {"chosen": self.chosen}),
         }
 
 
