@@ -48,7 +48,7 @@ def _mcu_option(parser: argparse.ArgumentParser) -> None:
 
 def _for_mcu(args: argparse.Namespace, p: ThrottleParams) -> ThrottleParams:
     """``p`` with the law's flash budget of ``--mcu`` (unchanged without it)."""
-    if getattr(args, "mcu", None) is None:
+    if args.mcu is None:
         return p
     from etcgen.codegen.mcu import McuError, profile
 

@@ -70,12 +70,19 @@ class LawFootprint:
 
     def add(self, P: Polytope, xi: bool = False) -> int:
         """Keep ``P``; returns the bytes it added."""
+        return self.try_add(P, None, xi)[1]
+
+    def try_add(self, P: Polytope, room: int | None, xi: bool = False) -> tuple[bool, int]:
+        """Keep ``P`` if the bytes it adds are at most ``room`` (None: any); returns (kept,
+        its bytes)."""
         keys, fresh, added = self._price(P, xi)
+        if room is not None and added > room:
+            return False, added
         self.rows |= fresh
         self.refs += len(keys)
         self.shared += len(keys) - len(fresh)
         self.polytopes += 1
-        return added
+        return True, added
 
     @property
     def bytes(self) -> int:

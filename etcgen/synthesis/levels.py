@@ -469,11 +469,11 @@ def next_level(
                 continue
             Hk = Polytope(HA, Hb)
             if flash is not None and flash_share is not None:
-                need = flash.cost(Hk)
-                if level_bytes + need > flash_share:
+                kept_it, need = flash.try_add(Hk, flash_share - level_bytes)
+                if not kept_it:
                     flash_full, refused = True, need
                     break
-                level_bytes += flash.add(Hk)
+                level_bytes += need
             left &= ~inside
             cands[k].H = Hk
             kept.append(cands[k])

@@ -86,6 +86,17 @@ def test_rows_another_polytope_stored_cost_a_reference() -> None:
     assert len(fp.rows) == 12 and fp.shared == 12 and fp.refs == 24
 
 
+def test_a_polytope_beyond_the_room_is_not_kept() -> None:
+    """``try_add`` keeps a polytope only within the room it is given, and says its bytes."""
+    from etcgen.geometry import Polytope
+
+    P = Polytope(np.vstack([np.eye(6), -np.eye(6)]), np.ones(12))
+    fp = LawFootprint(budget=10_000)
+    need = fp.cost(P)
+    assert fp.try_add(P, need - 1) == (False, need) and fp.bytes == 0 and fp.polytopes == 0
+    assert fp.try_add(P, need) == (True, need) and fp.bytes == need and fp.polytopes == 1
+
+
 def test_a_binding_budget_keeps_fewer_regions_and_the_tables_fit(
     small_artifact: ControllerArtifact, tmp_path: Path
 ) -> None:
