@@ -143,7 +143,9 @@ def chosen_lists(t: LawTables, art: ControllerArtifact, target: int) -> None:
         f"{ix.sets[0].n_leaves} leaves, {ix.stats()['entries']} entries, {index_bytes(ix)} B, "
         f"built in {built:.0f} s; held-out {loss['states']} states: level equal "
         f"{loss['level_equal']:.2%}, outside {loss['outside']:.2%}; worst level {worst[0]}: "
-        f"equal {worst[1]['level_equal']:.2%}, outside {worst[1]['outside']:.2%}"
+        f"equal {worst[1]['level_equal']:.2%}, outside {worst[1]['outside']:.2%}; "
+        f"{loss['loop']['states']} closed-loop states: level equal "
+        f"{loss['loop']['level_equal']:.2%}, outside {loss['loop']['outside']:.2%}"
     )
 
 

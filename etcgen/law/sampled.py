@@ -4,22 +4,28 @@ each leaf's lists chosen so that a complete search of the leaf costs at most the
 The online law (paper Sec. IV-C) searches, from X^0 upward, the polytopes a state's leaf lists
 (``etcgen.law.index``: one tree for every set, a list per set and leaf). Here the lists are not
 every polytope meeting the cell but a choice among them: the complete search of a leaf (the
-descent, every set's overhead and every listed polytope's box test and rows) is priced at
+descent, every set's overhead, each listed entry's box test, the rows of the boxes sharing the
+cell's heaviest point up to their certified exit: ``index.set_work``) is priced at
 ``DEFAULT_COSTS`` and held to ``target`` instructions, so the static worst case of a call is at
-most the target by construction, and no work budget is needed to cut the search. A polytope left
-out of a cell's lists is not offered there: a state the full law would control at level z gets a
-higher level or none (the fallback). That loss is measured, not assumed: on held-out states the
-level of the listed law against the full scan (``LawModel(full_scan=True)``), per level.
+most the target by construction and no work budget cuts the search. The C code, its bit-exact
+model and the table layout are those of the complete lists. A polytope left out of a cell's
+lists is not offered there: a state the full law controls at level z gets a higher level or
+none (the governor and the fallback act). That loss is measured on held-out states against the
+full law (``held_out_loss``), per level; ``etcgen.law.tables.point_location`` ships the
+complete lists, and ``benchmarks/bench_index.py --targets`` measures this structure beside them.
 
 Training states (a proof of nothing; they only choose) are hit-and-run samples of every region
-and of the X^I pieces, each level weighted equally. A state's full-law level and the polytopes
-that control it come from the artifact's polytopes (``acceptance``). The lists of a cell are a
-greedy weighted cover of its states within the cell's work: the polytope serving the most
-still-unserved weight per instruction first, where a polytope serves a state of level z when it
-controls it and is of level z (an X^I piece and a level-0 region serve a level-0 state together).
-The tree is grown best-first: the leaf whose split (an axis, at a quartile of its states'
-coordinate) serves the most additional weight is split, until ``max_leaves``, the index's flash
-allowance, or no split serves more.
+and of the X^I pieces, each level weighted equally, and resting and moving states of the closed
+loop (``loop_states``) holding ``LOOP_WEIGHT_SHARE`` of the weight. A state's full-law level and
+the polytopes that control it come from the artifact's polytopes (``acceptance``). The lists of
+a cell are a greedy weighted cover of its states within the cell's work, entries priced additively
+(``cell_prices``): the polytope serving the most still-unserved weight per instruction first,
+where a polytope serves a state of level z when it controls it and is of level z (an X^I piece
+and a level-0 region serve a level-0 state together). The tree is grown best-first: the leaf
+whose split (an axis, at a quartile of its states' coordinate) serves the most additional
+weight is split, until ``max_leaves``, the flash allowance, or no split serves more. A final
+fill adds to each leaf the polytopes controlling most of its weight while the certified bound
+(below the additive price where boxes cannot share a point) stays within the target.
 """
 
 from __future__ import annotations
@@ -55,18 +61,21 @@ if TYPE_CHECKING:
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
-#: Instructions (at ``DEFAULT_COSTS``) one complete etc_law call may take: a governed step calls
-#: the law twice, and 0.2 ms at 112 MHz (17 920 instructions) less the step's other parts leaves
-#: about 12 000 for both calls.
-CALL_WORK_TARGET = 6000
 #: Hit-and-run samples per region, and per X^I piece, that train the lists (seeded: the same
 #: artifact gives the same index).
 TRAIN_PER_REGION = 60
 TRAIN_PER_XI_PIECE = 400
 TRAIN_SEED = 11
-#: Held-out states that measure the chosen lists' loss: per region, per X^I piece, and the seed.
+#: Resting states (steps about to start) and states along time-optimal-like moves from rest
+#: (``synthesis.levels``): the states the closed loop passes through, which uniform samples of
+#: the regions miss; together they hold this share of the training weight.
+TRAIN_LOOP_STATES = 20000
+LOOP_WEIGHT_SHARE = 0.5
+#: Held-out states that measure the chosen lists' loss: per region, per X^I piece, of the closed
+#: loop, and the seed.
 HOLDOUT_PER_REGION = 8
 HOLDOUT_PER_XI_PIECE = 100
+HOLDOUT_LOOP_STATES = 4000
 HOLDOUT_SEED = 12345
 #: A state is controlled by a polytope within this (internal units) of its rows, so that the
 #: training sees the tightened fixed-point polytopes' neighbours too.
@@ -160,18 +169,38 @@ def sample_states(
     return np.vstack(parts).astype(np.float32).astype(np.float64)
 
 
+def loop_states(art: ControllerArtifact, n: int, seed: int) -> NDArray[np.float64]:
+    """``n`` resting and moving states (SI, float32 values) of the closed loop, half each."""
+    from etcgen.config import stored_params
+    from etcgen.synthesis.augmented import AugmentedSystem
+    from etcgen.synthesis.levels import REST_OFFSET_DEG, sample_maneuvers, sample_rest
+
+    aug = AugmentedSystem(stored_params(art.meta["params"]))
+    rng = np.random.default_rng(seed)
+    X = np.vstack(
+        [sample_rest(aug, n // 2, REST_OFFSET_DEG, rng), sample_maneuvers(aug, n // 2, rng)]
+    )
+    return np.asarray(aug.to_si(X), dtype=np.float32).astype(np.float64)
+
+
 def training(t: LawTables, art: ControllerArtifact) -> Training:
     """The training states of ``t`` (see the module docstring)."""
-    X = sample_states(art, TRAIN_PER_REGION, TRAIN_PER_XI_PIECE, TRAIN_SEED)
+    U = sample_states(art, TRAIN_PER_REGION, TRAIN_PER_XI_PIECE, TRAIN_SEED)
+    L = loop_states(art, TRAIN_LOOP_STATES, TRAIN_SEED)
+    X = np.vstack([U, L])
+    loop = np.r_[np.zeros(U.shape[0], dtype=bool), np.ones(L.shape[0], dtype=bool)]
     good, P = _derived(t, X)
-    X, P = X[good], P[good]
+    X, P, loop = X[good], P[good], loop[good]
     A, es, ep = acceptance(t, art, X)
     level = _full_level(A, es)
     keep = level >= 0
-    weight = np.zeros(int(keep.sum()), dtype=np.float64)
-    lv = level[keep]
-    for z in np.unique(lv):
-        weight[lv == z] = 1.0 / float((lv == z).sum())
+    lv, loop = level[keep], loop[keep]
+    weight = np.zeros(lv.size, dtype=np.float64)
+    for z in np.unique(lv[~loop]):  # the regions' samples: each level weighted equally
+        m = (lv == z) & ~loop
+        weight[m] = 1.0 / float(m.sum())
+    weight[~loop] *= (1.0 - LOOP_WEIGHT_SHARE) / max(weight[~loop].sum(), 1e-300)
+    weight[loop] = LOOP_WEIGHT_SHARE / max(int(loop.sum()), 1)
     weight /= max(weight.sum(), 1e-300)
     return Training(P[keep], lv, weight.astype(np.float32), A[keep], es, ep, _codes(t, es, ep))
 
@@ -442,14 +471,18 @@ def targeted_index(
 
 def held_out_loss(t: LawTables, art: ControllerArtifact) -> dict[str, Any]:
     """The chosen lists' law against the full law on held-out states (other seeds than the
-    training's): the share of states at the full law's level, the share left outside (the
-    fallback acts), overall and per level."""
+    training's): the share of states at the full law's level and the share left outside (the
+    fallback acts), on the regions' samples overall and per level, and on the closed loop's
+    states (``loop``)."""
     from etcgen.law.model import LawModel
 
-    X = sample_states(art, HOLDOUT_PER_REGION, HOLDOUT_PER_XI_PIECE, HOLDOUT_SEED)
+    U = sample_states(art, HOLDOUT_PER_REGION, HOLDOUT_PER_XI_PIECE, HOLDOUT_SEED)
+    L = loop_states(art, HOLDOUT_LOOP_STATES, HOLDOUT_SEED)
+    X = np.vstack([U, L])
+    loop = np.r_[np.zeros(U.shape[0], dtype=bool), np.ones(L.shape[0], dtype=bool)]
     A, es, _ = acceptance(t, art, X)
     full = _full_level(A, es)
-    X, full = X[full >= 0], full[full >= 0]
+    X, full, loop = X[full >= 0], full[full >= 0], loop[full >= 0]
     got = LawModel(t)(X).level
 
     def figures(m: BoolArray) -> dict[str, Any]:
@@ -460,5 +493,9 @@ def held_out_loss(t: LawTables, art: ControllerArtifact) -> dict[str, Any]:
             "outside": float(np.mean(got[m] < 0)) if n else 0.0,
         }
 
-    every = figures(np.ones(full.size, dtype=bool))
-    return {**every, "per_level": {int(z): figures(full == z) for z in np.unique(full)}}
+    every = figures(~loop)
+    return {
+        **every,
+        "per_level": {int(z): figures((full == z) & ~loop) for z in np.unique(full[~loop])},
+        "loop": figures(loop),
+    }
