@@ -816,8 +816,13 @@ def index_bytes(index: LawIndex) -> int:
     """Flash of the index's tables (nodes, list starts and list entries), from above."""
     g = index.sets[0]
     entries = sum(int(x.leaf_items.size) for x in index.sets)
-    starts = len(index.sets) * (g.n_leaves + 1)
-    return ENTRY_BYTES * entries + START_BYTES * starts + NODE_BYTES * int(g.axis.size)
+    return tree_bytes(int(g.axis.size), g.n_leaves, entries, len(index.sets))
+
+
+def tree_bytes(nodes: int, leaves: int, entries: int, n_sets: int) -> int:
+    """Flash of a shared tree of this size: its nodes, a list start per set and leaf (and the
+    end), and its list entries."""
+    return ENTRY_BYTES * entries + START_BYTES * n_sets * (leaves + 1) + NODE_BYTES * nodes
 
 
 def tree_depths(g: TreeSet) -> IntArray:

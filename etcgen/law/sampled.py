@@ -41,15 +41,14 @@ from numpy.typing import NDArray
 from etcgen.law.index import (
     DEFAULT_COSTS,
     ENTRY_BYTES,
-    NODE_BYTES,
     NP,
-    START_BYTES,
     LawCosts,
     LawIndex,
     PolyRows,
     TreeSet,
     cell_work,
     set_work,
+    tree_bytes,
     tree_depths,
 )
 from etcgen.synthesis.augmented import I_R, I_TH, NXB
@@ -362,7 +361,7 @@ def grow(
     while heap and len(leaves) < max_leaves:
         _, code, sp = heapq.heappop(heap)
         more = sum(len(s.chosen) for s in sp.sides) - len(leaves[code].chosen)
-        if _bytes(len(axis) + 1, len(leaves) + 1, entries + more, g.n_sets) > max_bytes:
+        if tree_bytes(len(axis) + 1, len(leaves) + 1, entries + more, g.n_sets) > max_bytes:
             break
         del leaves[code]
         node = len(axis)
@@ -391,11 +390,6 @@ def grow(
         np.array(thr, dtype=np.int64),
         np.array(child, dtype=np.int64).reshape(-1, 2),
     )
-
-
-def _bytes(nodes: int, leaves: int, entries: int, n_sets: int) -> int:
-    """Flash of an index of this size (``index.index_bytes``)."""
-    return ENTRY_BYTES * entries + START_BYTES * n_sets * (leaves + 1) + NODE_BYTES * nodes
 
 
 def lists_bound(g: _Grower, entries: list[int], cell: IntArray) -> int:
@@ -447,7 +441,7 @@ def targeted_index(
     leaves, axis, thr, child = grow(g, root_cell, max_leaves, max_bytes)
     n_entries = sum(len(leaf.chosen) for leaf in leaves)
     for leaf in leaves:
-        room = max_bytes - _bytes(axis.size, len(leaves), n_entries, g.n_sets)
+        room = max_bytes - tree_bytes(axis.size, len(leaves), n_entries, g.n_sets)
         if room >= FILL_TRIES * ENTRY_BYTES:
             more = fill(g, leaf)
             n_entries += len(more) - len(leaf.chosen)
