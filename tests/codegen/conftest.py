@@ -75,6 +75,15 @@ def states(small_artifact: ControllerArtifact) -> dict[str, np.ndarray]:
     return law_states(small_artifact, np.random.default_rng(4), per_region=60, n_other=1500)
 
 
+def stacked_states(states: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The test states of every category stacked, and the category index of each."""
+    from etcgen.law.vectors import CATEGORIES
+
+    X = np.vstack([states[c] for c in CATEGORIES])
+    cat = np.concatenate([np.full(states[c].shape[0], i) for i, c in enumerate(CATEGORIES)])
+    return X, cat
+
+
 def assert_refines_reference(
     art: ControllerArtifact,
     X: np.ndarray,

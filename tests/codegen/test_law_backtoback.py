@@ -21,18 +21,12 @@ from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.law import BAD_INPUT, OUTSIDE, LawResult
 from etcgen.verification.checks import Verifier
 
-from .conftest import Emitted, assert_refines_reference, emitted_law
+from .conftest import Emitted, assert_refines_reference, emitted_law, stacked_states
 
 #: Uniform in-set states whose C level may differ from the reference's (share). The law is
 #: tightened by up to TIGHTENING_BUDGET_FRACTION of the target margin; a state that close to
 #: the boundary of its level set goes one level up. Measured on the small artifact: ~0.1 %.
 LEVEL_DIFF_SHARE = 0.005
-
-
-def _all(states: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    X = np.vstack([states[c] for c in CATEGORIES])
-    cat = np.concatenate([np.full(states[c].shape[0], i) for i, c in enumerate(CATEGORIES)])
-    return X, cat
 
 
 def _same(a: LawResult, b: LawResult) -> np.ndarray:
@@ -45,7 +39,7 @@ def law(request: pytest.FixtureRequest) -> Emitted:
 
 
 def test_states_cover_every_category(states: dict[str, np.ndarray], fixed_law: Emitted) -> None:
-    X, cat = _all(states)
+    X, cat = stacked_states(states)
     assert X.shape[0] >= 10000
     res = fixed_law.c_law(X)
     for i, c in enumerate(CATEGORIES):
@@ -57,7 +51,7 @@ def test_states_cover_every_category(states: dict[str, np.ndarray], fixed_law: E
 
 
 def test_c_equals_bit_exact_model(law: Emitted, states: dict[str, np.ndarray]) -> None:
-    X, cat = _all(states)
+    X, cat = stacked_states(states)
     c, m = law.c_law(X), law.model(X)
     same = _same(c, m)
     counts = {
@@ -93,7 +87,7 @@ def test_every_row_layout_equals_the_model(
     monkeypatch.setattr(law_tables, "_BUILT", {})
     em = emitted_law(small_artifact, tmp_path, "fixed")
     assert em.tables.fixed is not None and em.tables.fixed.c_width == c_width
-    X, _ = _all(states)
+    X, _ = stacked_states(states)
     assert _same(em.c_law(X), em.model(X)).all()
 
 
@@ -121,7 +115,7 @@ def test_work_budget_stops_the_search_as_the_model_does(
     and truncation; no call spends more than its budget; an unstopped search finds what the
     unlimited law finds, and a stopped one either the same level (the lower ones were searched
     to the end) or nothing (ETC_OUTSIDE)."""
-    X, _ = _all(states)
+    X, _ = stacked_states(states)
     X = X[:: max(1, X.shape[0] // 3000)].astype(np.float32).astype(np.float64)
     full = LawModel(law.tables).search(X)
     budget = int(share * full.work.max())
@@ -147,14 +141,14 @@ def test_cffi_constants(fixed_law: Emitted) -> None:
 
 
 def test_index_does_not_change_the_law(law: Emitted, states: dict[str, np.ndarray]) -> None:
-    X, _ = _all(states)
+    X, _ = stacked_states(states)
     assert _same(law.model(X), LawModel(law.tables, full_scan=True)(X)).all()
 
 
 def test_against_the_reference_law(
     law: Emitted, small_artifact: ControllerArtifact, states: dict[str, np.ndarray]
 ) -> None:
-    X, cat = _all(states)
+    X, cat = stacked_states(states)
     X = X.astype(np.float32).astype(np.float64)  # the states etc_law receives
     assert_refines_reference(small_artifact, X, cat, law.c_law(X), LEVEL_DIFF_SHARE, law.numeric)
 
@@ -214,7 +208,7 @@ def test_sanitizer_build_runs_clean(
     law: Emitted, states: dict[str, np.ndarray], tmp_path: Path
 ) -> None:
     exe = build_runner(law.dir, tmp_path / f"runner_{law.numeric}", SANITIZE)
-    X, _ = _all(states)
+    X, _ = stacked_states(states)
     res, err = run_states(exe, X)
     assert err == "", err[-2000:]
     assert _same(res, law.model(X)).all()

@@ -17,19 +17,12 @@ from etcgen.law.index import DEFAULT_COSTS, index_bytes
 from etcgen.law.model import LawModel
 from etcgen.law.sampled import held_out_loss, targeted_index
 from etcgen.law.tables import LawTables
-from etcgen.law.vectors import CATEGORIES
 from etcgen.synthesis.artifact import ControllerArtifact
 
-from .conftest import Emitted, assert_refines_reference, emitted_law
+from .conftest import Emitted, assert_refines_reference, emitted_law, stacked_states
 
 #: Allowances of the chosen index here: list entries and leaves.
 MAX_BYTES, MAX_LEAVES = 64 * 1024, 400
-
-
-def _all(states: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    X = np.vstack([states[c] for c in CATEGORIES])
-    cat = np.concatenate([np.full(states[c].shape[0], i) for i, c in enumerate(CATEGORIES)])
-    return X, cat
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +43,7 @@ def test_the_complete_search_costs_at_most_the_target(
     assert static_bound(chosen)["instructions"] <= target
     assert index_bytes(chosen.index) <= MAX_BYTES
     assert chosen.index.sets[0].n_leaves <= MAX_LEAVES
-    X, _ = _all(states)
+    X, _ = stacked_states(states)
     assert DEFAULT_COSTS.price(LawModel(chosen).search(X).counts).max() <= target
     # the complete lists' searches of the same states go beyond it: the target binds
     assert static_bound(fixed_law.tables)["instructions"] > target
@@ -69,7 +62,7 @@ def test_c_law_is_bit_exact_and_every_du_feasible(
     monkeypatch.setitem(law_tables._BUILT, (small_artifact.digest(), "fixed"), chosen)
     law = emitted_law(small_artifact, tmp_path, "fixed")
     assert law.tables is chosen
-    X, cat = _all(states)
+    X, cat = stacked_states(states)
     X = X.astype(np.float32).astype(np.float64)
     c, m = law.c_law(X), LawModel(chosen)(X)
     assert np.array_equal(c.level, m.level) and np.array_equal(c.region, m.region)
@@ -88,9 +81,12 @@ def test_the_reported_loss_agrees_with_the_full_scan(
     X = states["uniform"].astype(np.float32).astype(np.float64)
     full, got = LawModel(chosen, full_scan=True)(X).level, LawModel(chosen)(X).level
     assert loss["states"] > 1000 and loss["level_equal"] > 0.5
+    compared = 0
     for z, f in loss["per_level"].items():
         m = full == z
-        if m.sum() < 200:
+        if m.sum() < 200:  # fewer states: their sampling error alone exceeds the tolerance
             continue
         share = float(np.mean(got[m] == z))
         assert abs(share - f["level_equal"]) <= 0.05, (z, share, f)
+        compared += 1
+    assert compared >= 2
