@@ -13,6 +13,10 @@ certified over each leaf cell:
 * for the shipped structure, complete searches of N states (uniform in every level, near
   facets inside and outside, outside the covered set) priced by the bit-exact model: median,
   99th percentile and maximum, and the share the work budget of the parameter file truncates;
+* with ``--refine D``, the shipped tree's worst leaf bisected D times more (each cell at the
+  middle of its widest coordinate relative to the input box; the worst cells kept beyond
+  ``REFINE_KEEP``): the worst bound per depth, and where the worst cell lies (SI), which tells
+  whether a finer axis tree could lower the static bound there;
 * with ``--targets``, per work target the tree whose lists are chosen within it
   (``etcgen.law.sampled.targeted_index``): its static bound, flash and build time, and on
   held-out states the share at the full law's level and the share left outside, overall and
@@ -30,11 +34,12 @@ import results  # benchmarks/results.py: --results writes docs/results.md
 
 from etcgen.codegen.law_c import index_tables, law_layout
 from etcgen.config import load_params
-from etcgen.law.cost import DEFAULT_COSTS, leaf_cells, static_bound
+from etcgen.law.cost import DEFAULT_COSTS, leaf_cells, q_to_si, static_bound
 from etcgen.law.index import (
     LawIndex,
     build_index,
     cell_work,
+    leaf_lists,
     projection_boxes,
     set_work,
     tree_depths,
@@ -45,6 +50,9 @@ from etcgen.law.tables import LawTables, build_tables, poly_rows, quantizer
 from etcgen.law.vectors import facet_states, outside_states, uniform_states
 from etcgen.synthesis.artifact import ControllerArtifact, load
 from etcgen.synthesis.controller import cache_path, cached_synthesis
+
+#: Cells of the refined worst leaf carried to the next depth (the worst ones).
+REFINE_KEEP = 2048
 
 #: Flash and leaves the chosen lists may take (the index's allowance of the default profile).
 CHOSEN_MAX_BYTES, CHOSEN_MAX_LEAVES = 256 * 1024, 12000
@@ -74,7 +82,10 @@ def per_set_bound(t: LawTables, coarse: LawIndex) -> tuple[int, int]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--controller", default=None)
-    ap.add_argument("--states", type=int, default=2000, help="states per kind")
+    ap.add_argument("--states", type=int, default=2000, help="states per kind (0: none)")
+    ap.add_argument(
+        "--refine", type=int, default=0, help="bisect the worst leaf this many times more"
+    )
     ap.add_argument(
         "--targets", default="", help="comma-separated work targets (instructions per call)"
     )
@@ -105,7 +116,19 @@ def main() -> None:
         f"shipped tree: {ix['leaves']} leaves, depth {ix['max_depth']}; worst leaf's lists "
         f"per set {ix['static_bound']['worst_leaf_candidates']}"
     )
-    n = args.states
+    if args.states > 0:
+        priced_searches(art, t, c_budget(p.firmware.law_work_budget), args.states, rng)
+    if args.refine:
+        refine_worst(t, args.refine)
+    for target in [int(x) for x in args.targets.split(",") if x]:
+        chosen_lists(t, art, target)
+
+
+def priced_searches(
+    art: ControllerArtifact, t: LawTables, budget: int, n: int, rng: np.random.Generator
+) -> None:
+    """Complete searches of n states per kind priced by the bit-exact model, and the share the
+    work budget truncates."""
     U = uniform_states(art, max(1, n // max(1, art.n_regions)) + 1, rng)
     kinds = {
         "uniform": np.vstack(list(U.values())),
@@ -113,7 +136,6 @@ def main() -> None:
         "facet_out": facet_states(art, n, rng, 1.0),
         "outside": outside_states(art, n, rng),
     }
-    budget = c_budget(p.firmware.law_work_budget)
     full = LawModel(t)
     cut = LawModel(t, budget=budget)
     print(f"complete searches priced (instructions); work budget {budget} units:")
@@ -124,8 +146,60 @@ def main() -> None:
             f"  {name:<10} n {X.shape[0]:>6}  median {np.median(ins):>8.0f}  p99 "
             f"{np.percentile(ins, 99):>8.0f}  max {ins.max():>7}  truncated {tr.mean():.2%}"
         )
-    for target in [int(x) for x in args.targets.split(",") if x]:
-        chosen_lists(t, art, target)
+
+
+def _bisect(cell: np.ndarray, pmax: np.ndarray) -> list[np.ndarray]:
+    """The two halves of a p cell at the middle of its widest coordinate (relative to the
+    input box), none if the cell is a single point."""
+    lo, hi = np.maximum(cell[:, 0], -pmax), np.minimum(cell[:, 1], pmax)
+    a = int(np.argmax((hi - lo) / (2.0 * pmax)))
+    if hi[a] <= lo[a]:
+        return []
+    mid = (lo[a] + hi[a] + 1) // 2
+    left, right = cell.copy(), cell.copy()
+    left[a] = (lo[a], mid - 1)
+    right[a] = (mid, hi[a])
+    return [left, right]
+
+
+def refine_worst(t: LawTables, depth: int) -> None:
+    """The shipped tree's worst leaf bisected ``depth`` times more: per depth the worst leaf
+    bound (lists as ``index.leaf_lists`` certifies them, without the descent), and the SI
+    ranges of the worst cell at the end."""
+    from etcgen.law.tables import poly_rows
+    from etcgen.synthesis.augmented import I_R, I_TH, NXB
+
+    pr = poly_rows(t)
+    g0 = t.index.sets[0]
+    worst = int(static_bound(t)["worst_leaf"])
+    cell = leaf_cells(g0)[worst]
+    lists = []
+    for s, g in enumerate(t.index.sets):
+        items = g.leaf_items[g.leaf_start[worst] : g.leaf_start[worst + 1]].astype(np.int64)
+        lists.append(items + (t.regions if s == 0 else 0))
+    pmax = np.append(pr.qmax, pr.qmax[I_R] + pr.qmax[I_TH]).astype(np.int64)
+    cells = [(cell, lists, leaf_lists(pr, lists, cell, DEFAULT_COSTS)[1])]
+    print(f"refining leaf {worst} (lists bound {cells[0][2]}):")
+    for d in range(1, depth + 1):
+        nxt = []
+        for c, ls, _ in cells:
+            for half in _bisect(c, pmax):
+                sub, b = leaf_lists(pr, ls, half, DEFAULT_COSTS)
+                nxt.append((half, sub, b))
+        if not nxt:
+            break
+        nxt.sort(key=lambda x: -x[2])
+        bounds = np.array([x[2] for x in nxt])
+        print(
+            f"  depth +{d:>2}: {len(nxt):>5} cells, worst {bounds.max():>7}, "
+            f"median {np.median(bounds):>8.0f}"
+        )
+        cells = nxt[:REFINE_KEEP]
+    c = cells[0][0]
+    lo, hi = np.maximum(c[:NXB, 0], -pr.qmax), np.minimum(c[:NXB, 1], pr.qmax)
+    print(f"  worst cell, SI: from {np.round(q_to_si(t, lo), 6).tolist()}")
+    print(f"                    to {np.round(q_to_si(t, hi), 6).tolist()}")
+    print(f"  its lists per set: {[x.size for x in cells[0][1]]}")
 
 
 def chosen_lists(t: LawTables, art: ControllerArtifact, target: int) -> None:
