@@ -8,10 +8,13 @@ One sample, in this order (the C API contract of ``etc_step``):
    which holds the plate near where it is; the UKF still predicts with it.
 2. prefilter r_f with ref (clamped to the travel less ``prefilter.stop_inset_deg``, paper Sec. V);
 3. UKF measurement update with theta_meas (gating inside the filter); then the rest detector
-   (``prefilter.rest_samples`` > 0): a reading unchanged for that many samples means the plate
-   rests, and the estimate is anchored there (omega^ := 0, theta^ within half a quantum of the
-   reading), since a plate at rest moves the prediction of a model that differs from the plant
-   (a weaker motor, more friction) while the reading cannot;
+   (``prefilter.rest_samples`` > 0): a reading unchanged for that many samples since the
+   reference last changed means the plate rests, and the estimate is anchored there
+   (omega^ := 0, theta^ within half a quantum of the reading), since a plate at rest moves the
+   prediction of a model that differs from the plant (a weaker motor, more friction) while the
+   reading cannot. The count starts afresh with every new reference: a step from rest moves
+   the plate inside its quantum for a sample or two before the reading changes, and an
+   anchored omega^ = 0 there would make the law push again;
 4. the estimate is clamped to the law's input box (``meta["input_box_si"]``) so that a
    momentarily wild estimate is never a bad input to the law; then the prefilter's far-side
    snap with the clamped angle (r_f := r where r lies between the plate and r_f) and its rest
@@ -97,6 +100,7 @@ class ControlStep:
         self.u_load = 0.0  # the load offset applied (V), as X^I last found it
         self.xbar = np.zeros(5)
         self.rest = UnchangedReading(params.prefilter.rest_samples)  # the rest detector (0: off)
+        self.rest_ref = 0.0  # the (clamped, float32) reference the detector's count belongs to
         self.authority = AuthorityGain(params)
 
     def init(self, theta_meas_deg: float) -> None:
@@ -109,6 +113,7 @@ class ControlStep:
         self.u_law = self.u_total = self.u_load = 0.0
         self.xbar = np.zeros(5)  # as etc_init: the offset limit reads xbar[0] on bad input
         self.rest.reset(theta_meas_deg)
+        self.rest_ref = float(np.float32(self.prefilter.r_f_deg))
         self.authority.reset(theta_meas_deg)
 
     def _valid(self, x: float) -> bool:
@@ -140,7 +145,7 @@ class ControlStep:
             return StepResult(u, BAD_INPUT, self.xbar.copy(), False)
         r_f = self.prefilter.step(ref_deg)
         accepted = self.ukf.update(theta_meas_deg).accepted
-        at_rest = self._rest(theta_meas_deg)
+        at_rest = self._rest(theta_meas_deg, self.prefilter.clamp(ref_deg))
         x = np.clip(self.ukf.x_si[:3], self.lo[:3], self.hi[:3])
         self.prefilter.far_side_snap(ref_deg, float(x[1]))
         r_f = self.prefilter.snap(ref_deg, float(x[0]))
@@ -171,9 +176,13 @@ class ControlStep:
         u = self._apply(self.u_total if hold else self._plant_voltage(self.u_law))
         return StepResult(u, status, self.xbar.copy(), accepted, governed, hold)
 
-    def _rest(self, theta_meas_deg: float) -> bool:
-        """The rest detector (step 3, module doc): whether the plate rests; if so the estimate
-        is anchored at the reading."""
+    def _rest(self, theta_meas_deg: float, r: float) -> bool:
+        """The rest detector (step 3, module doc) with the clamped reference r: whether the
+        plate rests; if so the estimate is anchored at the reading."""
+        r32 = float(np.float32(r))
+        if r32 != self.rest_ref:  # a new reference: count the readings from here
+            self.rest.reset(theta_meas_deg)
+            self.rest_ref = r32
         if not self.rest.rests(theta_meas_deg):
             return False
         h = 0.5 * self.p.sensor.quantum_deg

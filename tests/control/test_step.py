@@ -27,6 +27,31 @@ def step(default_artifact: ControllerArtifact) -> ControlStep:
     return ControlStep(P, law_fn, np.array(box["lo"]), np.array(box["hi"]))
 
 
+def test_a_new_reference_restarts_the_rest_count(default_artifact: ControllerArtifact) -> None:
+    """The rest detector needs ``prefilter.rest_samples`` unchanged readings since the
+    reference last changed: a step from rest moves the plate inside its quantum before the
+    reading changes, so the quiet hold (at rest within the tracking origin) starts again only
+    after that many samples at the new reference."""
+    n = 4
+    p = P.replace("prefilter", rest_samples=n)
+    law = ReferenceLaw(default_artifact)
+
+    def law_fn(x: np.ndarray) -> tuple[float, int]:
+        r = law(x[None, :])
+        return float(r.du[0]), int(r.level[0])
+
+    box = default_artifact.meta["input_box_si"]
+    s = ControlStep(p, law_fn, np.array(box["lo"]), np.array(box["hi"]))
+    th = 30.03
+    s.init(th)
+    held = [s.step(th, th).held for _ in range(2 * n)]
+    assert held[: n - 1] == [False] * (n - 1) and all(held[n:])
+    # a new reference within the tracking origin (the rest snap takes r_f there at once)
+    r = th + 0.5 * p.design.tracking_error_deg
+    held = [s.step(th, r).held for _ in range(2 * n)]
+    assert held[: n - 1] == [False] * (n - 1) and all(held[n:])
+
+
 def check_limits(u: float, u_before: float) -> None:
     assert math.isfinite(u)
     assert abs(u) <= P.limits.u_max_V + 1e-12
