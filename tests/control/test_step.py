@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from etcgen.config import load_params
+from etcgen.config import ThrottleParams, load_params
 from etcgen.control.step import BAD_INPUT, OUTSIDE, ControlStep
 from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.law import ReferenceLaw
@@ -15,16 +15,21 @@ from etcgen.synthesis.law import ReferenceLaw
 P = load_params()
 
 
-@pytest.fixture(scope="module")
-def step(default_artifact: ControllerArtifact) -> ControlStep:
-    law = ReferenceLaw(default_artifact)
+def reference_step(art: ControllerArtifact, p: ThrottleParams) -> ControlStep:
+    """The Python step of ``p`` on the float reference law of ``art``."""
+    law = ReferenceLaw(art)
 
     def law_fn(x: np.ndarray) -> tuple[float, int]:
         r = law(x[None, :])
         return float(r.du[0]), int(r.level[0])
 
-    box = default_artifact.meta["input_box_si"]
-    return ControlStep(P, law_fn, np.array(box["lo"]), np.array(box["hi"]))
+    box = art.meta["input_box_si"]
+    return ControlStep(p, law_fn, np.array(box["lo"]), np.array(box["hi"]))
+
+
+@pytest.fixture(scope="module")
+def step(default_artifact: ControllerArtifact) -> ControlStep:
+    return reference_step(default_artifact, P)
 
 
 def test_a_new_reference_restarts_the_rest_count(default_artifact: ControllerArtifact) -> None:
@@ -34,22 +39,14 @@ def test_a_new_reference_restarts_the_rest_count(default_artifact: ControllerArt
     after that many samples at the new reference."""
     n = 4
     p = P.replace("prefilter", rest_samples=n)
-    law = ReferenceLaw(default_artifact)
-
-    def law_fn(x: np.ndarray) -> tuple[float, int]:
-        r = law(x[None, :])
-        return float(r.du[0]), int(r.level[0])
-
-    box = default_artifact.meta["input_box_si"]
-    s = ControlStep(p, law_fn, np.array(box["lo"]), np.array(box["hi"]))
+    s = reference_step(default_artifact, p)
     th = 30.03
     s.init(th)
-    held = [s.step(th, th).held for _ in range(2 * n)]
-    assert held[: n - 1] == [False] * (n - 1) and all(held[n:])
+    expected = [False] * (n - 1) + [True] * (n + 1)
+    assert [s.step(th, th).held for _ in range(2 * n)] == expected
     # a new reference within the tracking origin (the rest snap takes r_f there at once)
     r = th + 0.5 * p.design.tracking_error_deg
-    held = [s.step(th, r).held for _ in range(2 * n)]
-    assert held[: n - 1] == [False] * (n - 1) and all(held[n:])
+    assert [s.step(th, r).held for _ in range(2 * n)] == expected
 
 
 def check_limits(u: float, u_before: float) -> None:
