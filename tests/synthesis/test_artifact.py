@@ -79,7 +79,10 @@ def test_same_artifact_on_a_dask_cluster(art: ControllerArtifact) -> None:
             raise
         pytest.skip("dask.distributed not installed (pip install 'etcgen[dask]')")
     with (
-        LocalCluster(n_workers=2, threads_per_worker=1, processes=True) as cluster,
+        # the scheduler's HTTP server on a free port: 8787 may be taken on a shared machine
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
+        ) as cluster,
         Client(cluster) as client,
     ):
         par = synthesize(small_params(), executor=client.get_executor())[0]
