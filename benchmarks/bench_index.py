@@ -38,8 +38,12 @@ from etcgen.law.cost import DEFAULT_COSTS, leaf_cells, q_to_si, static_bound
 from etcgen.law.index import (
     LawIndex,
     build_index,
+    c_numbered,
     cell_work,
     leaf_lists,
+    leaf_lists_c,
+    midpoint_split,
+    p_max,
     projection_boxes,
     set_work,
     tree_depths,
@@ -68,8 +72,7 @@ def per_set_bound(t: LawTables, coarse: LawIndex) -> tuple[int, int]:
         cells, depth = leaf_cells(g), tree_depths(g)
         worst = 0
         for leaf in range(g.n_leaves):
-            items = g.leaf_items[g.leaf_start[leaf] : g.leaf_start[leaf + 1]]
-            items = items + (t.regions if s == 0 else 0)
+            items = c_numbered(s, g.leaf_list(leaf), t.regions)
             w = DEFAULT_COSTS.sets + DEFAULT_COSTS.nodes * int(depth[leaf])
             if items.size:
                 w += set_work(pr, cell_work(pr, items, cells[leaf]), cells[leaf], DEFAULT_COSTS)
@@ -149,16 +152,14 @@ def priced_searches(
 
 
 def _bisect(cell: np.ndarray, pmax: np.ndarray) -> list[np.ndarray]:
-    """The two halves of a p cell at the middle of its widest coordinate (relative to the
-    input box), none if the cell is a single point."""
-    lo, hi = np.maximum(cell[:, 0], -pmax), np.minimum(cell[:, 1], pmax)
-    a = int(np.argmax((hi - lo) / (2.0 * pmax)))
-    if hi[a] <= lo[a]:
+    """The two halves of a p cell at ``index.midpoint_split``, none if it is a single point."""
+    split = midpoint_split(cell, pmax)
+    if split is None:
         return []
-    mid = (lo[a] + hi[a] + 1) // 2
+    a, mid = split
     left, right = cell.copy(), cell.copy()
-    left[a] = (lo[a], mid - 1)
-    right[a] = (mid, hi[a])
+    left[a, 1] = mid - 1
+    right[a, 0] = mid
     return [left, right]
 
 
@@ -166,18 +167,14 @@ def refine_worst(t: LawTables, depth: int) -> None:
     """The shipped tree's worst leaf bisected ``depth`` times more: per depth the worst leaf
     bound (lists as ``index.leaf_lists`` certifies them, without the descent), and the SI
     ranges of the worst cell at the end."""
-    from etcgen.law.tables import poly_rows
-    from etcgen.synthesis.augmented import I_R, I_TH, NXB
+    from etcgen.synthesis.augmented import NXB
 
     pr = poly_rows(t)
     g0 = t.index.sets[0]
     worst = int(static_bound(t)["worst_leaf"])
     cell = leaf_cells(g0)[worst]
-    lists = []
-    for s, g in enumerate(t.index.sets):
-        items = g.leaf_items[g.leaf_start[worst] : g.leaf_start[worst + 1]].astype(np.int64)
-        lists.append(items + (t.regions if s == 0 else 0))
-    pmax = np.append(pr.qmax, pr.qmax[I_R] + pr.qmax[I_TH]).astype(np.int64)
+    lists = leaf_lists_c(t.index.sets, worst, t.regions)
+    pmax = p_max(pr.qmax)
     cells = [(cell, lists, leaf_lists(pr, lists, cell, DEFAULT_COSTS)[1])]
     print(f"refining leaf {worst} (lists bound {cells[0][2]}):")
     for d in range(1, depth + 1):

@@ -243,7 +243,7 @@ def index_tables(t: LawTables) -> list[CTable]:
     for leaf in range(g0.n_leaves):
         for g in sets:
             starts.append(len(items))
-            items.extend(g.leaf_items[g.leaf_start[leaf] : g.leaf_start[leaf + 1]].tolist())
+            items.extend(g.leaf_list(leaf).tolist())
     starts.append(len(items))
     big = max([g0.axis.size, g0.n_leaves, 1])
     cbits = 16 if big < 2**15 else 32

@@ -66,7 +66,7 @@ def static_bound(t: LawTables, costs: LawCosts = DEFAULT_COSTS, deep: int = 0) -
     heaviest point of the cell passed with their rows up to the exit certified over the cell),
     priced at ``costs``. ``deep``: also the centres of the ``deep`` worst leaves' cells (SI
     states, for adversarial measurements)."""
-    from etcgen.law.index import cell_work, set_work
+    from etcgen.law.index import cell_work, leaf_lists_c, set_work
     from etcgen.law.tables import poly_rows
 
     ix = t.index
@@ -76,10 +76,8 @@ def static_bound(t: LawTables, costs: LawCosts = DEFAULT_COSTS, deep: int = 0) -
     per_leaf = np.zeros(g0.n_leaves, dtype=np.int64)
     for leaf in range(g0.n_leaves):
         total = 0
-        for s, g in enumerate(ix.sets):
-            items = g.leaf_items[g.leaf_start[leaf] : g.leaf_start[leaf + 1]]
+        for items in leaf_lists_c(ix.sets, leaf, t.regions):
             if items.size:
-                items = items + (t.regions if s == 0 else 0)
                 total += set_work(pr, cell_work(pr, items, cells[leaf]), cells[leaf], costs)
         per_leaf[leaf] = total + costs.nodes * int(depth[leaf])
     worst = int(np.argmax(per_leaf)) if per_leaf.size else 0

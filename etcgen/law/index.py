@@ -83,6 +83,10 @@ class TreeSet:
     def n_leaves(self) -> int:
         return int(self.leaf_start.size - 1)
 
+    def leaf_list(self, leaf: int) -> IntArray:
+        """The global ids listed at ``leaf``."""
+        return self.leaf_items[self.leaf_start[leaf] : self.leaf_start[leaf + 1]]
+
     def leaf_of(self, P: IntArray) -> IntArray:
         """Leaf of derived coordinates P (states, 6), as the C code descends."""
         node = np.full(P.shape[0], self.root, dtype=np.int64)
@@ -100,18 +104,14 @@ class TreeSet:
         pos = {int(g): p for p, g in enumerate(self.items)}
         M = np.zeros((self.n_leaves, self.items.size), dtype=bool)
         for leaf in range(self.n_leaves):
-            for g in self.leaf_items[self.leaf_start[leaf] : self.leaf_start[leaf + 1]]:
+            for g in self.leaf_list(leaf):
                 M[leaf, pos[int(g)]] = True
         return M
 
     def stats(self) -> dict[str, Any]:
         counts = np.diff(self.leaf_start)
         rows_of = dict(zip(self.items.tolist(), self.rows.tolist(), strict=True))
-        ls = self.leaf_start
-        per_leaf = [
-            sum(rows_of[int(g)] for g in self.leaf_items[ls[i] : ls[i + 1]])
-            for i in range(self.n_leaves)
-        ]
+        per_leaf = [sum(rows_of[int(g)] for g in self.leaf_list(i)) for i in range(self.n_leaves)]
         return {
             "set": self.name,
             "items": int(self.items.size),
@@ -341,7 +341,7 @@ def _cell_rows(cell: IntArray, quant: Quantizer, dim: int) -> tuple[NDArray[np.f
     qmax = quant.qmax.astype(np.int64)
     lo = np.maximum(cell[:NXB, 0], -qmax).astype(float)
     hi = np.minimum(cell[:NXB, 1], qmax).astype(float)
-    pm = float(qmax[I_TH] + qmax[I_R])
+    pm = float(p_max(qmax)[NXB])
     plo, phi = max(float(cell[NXB, 0]), -pm), min(float(cell[NXB, 1]), pm)
     ulp = np.ldexp(1.0, -quant.exp.astype(int))
     xlo = (lo + quant.zero - 2) * ulp * quant.scale
@@ -363,7 +363,7 @@ def prune_leaves(g: TreeSet, polys: list[Polytope], quant: Quantizer) -> TreeSet
     cells = leaf_cells(g)
     start, keep = [0], []
     for leaf in range(g.n_leaves):
-        for k in g.leaf_items[g.leaf_start[leaf] : g.leaf_start[leaf + 1]].tolist():
+        for k in g.leaf_list(leaf).tolist():
             P = polys[int(k)]
             E, e = _cell_rows(cells[leaf], quant, P.dim)
             res = ReusableLP(np.vstack([P.A, E]), np.concatenate([P.b, e])).solve(np.zeros(P.dim))
@@ -492,6 +492,22 @@ class LawCosts:
 DEFAULT_COSTS = LawCosts(
     fixed=369, sets=61, nodes=20, candidates=23, coords=8, box_pass=53, rows=58
 )
+
+
+def p_max(qmax: IntArray) -> IntArray:
+    """|p_j| bound of every good input: the q bounds, and their sum for r - theta."""
+    q = np.asarray(qmax, dtype=np.int64)
+    return np.append(q, q[I_R] + q[I_TH])
+
+
+def c_numbered(s: int, items: IntArray, regions: int) -> IntArray:
+    """Set ``s``'s global ids in the C numbering: X^I's pieces (set 0) follow the regions."""
+    return items + (regions if s == 0 else 0)
+
+
+def leaf_lists_c(sets: tuple[TreeSet, ...], leaf: int, regions: int) -> list[IntArray]:
+    """Every set's list at ``leaf`` of the shared tree, in the C numbering."""
+    return [c_numbered(s, g.leaf_list(leaf), regions).astype(np.int64) for s, g in enumerate(sets)]
 
 
 @dataclass(frozen=True)
@@ -659,7 +675,7 @@ def _split_shared(pr: PolyRows, leaf: _Leaf) -> tuple[int, int] | None:
     the middle of the cell's widest coordinate (relative to the input box), so that the rows'
     exits and the covers certified over the smaller cells decide. None: a single point."""
     items = np.unique(np.concatenate(leaf.lists)) if leaf.lists else np.zeros(0, np.int64)
-    pmax = np.append(pr.qmax, pr.qmax[I_R] + pr.qmax[I_TH]).astype(np.int64)
+    pmax = p_max(pr.qmax)
     clo = np.maximum(leaf.cell[:, 0], -pmax)
     chi = np.minimum(leaf.cell[:, 1], pmax)
     best: tuple[float, int, int] | None = None
@@ -683,6 +699,14 @@ def _split_shared(pr: PolyRows, leaf: _Leaf) -> tuple[int, int] | None:
                 best = (float(cost[i]), a, int(t[i]))
     if best is not None:
         return best[1], best[2]
+    return midpoint_split(leaf.cell, pmax)
+
+
+def midpoint_split(cell: IntArray, pmax: IntArray) -> tuple[int, int] | None:
+    """(axis, threshold) at the middle of the p cell's widest coordinate relative to the input
+    box (``pmax``): the right half is p_axis >= threshold. None: the cell is a single point."""
+    clo = np.maximum(cell[:, 0], -pmax)
+    chi = np.minimum(cell[:, 1], pmax)
     width = (chi - clo).astype(float) / np.maximum(2 * pmax, 1).astype(float)
     a = int(np.argmax(width))
     if chi[a] <= clo[a]:
@@ -705,7 +729,7 @@ def shared_tree(
     lowered the worst leaf (its bound is then the tree's). ``set_items`` in the
     C numbering; the X^I set's items (set 0) are returned as piece numbers (less ``xi_first``).
     Also every leaf's bound (instructions of its lists, without the descent)."""
-    pmax = np.append(pr.qmax, pr.qmax[I_R] + pr.qmax[I_TH]).astype(np.int64)
+    pmax = p_max(pr.qmax)
     root_cell = np.stack([-pmax, pmax], axis=1)
     lists, bound = leaf_lists(pr, set_items, root_cell, costs)
     tree = _Tree([], [], [], {}, {})
@@ -777,8 +801,7 @@ def pruned_shared(
     R = index.region_box.shape[0]
     bound = np.zeros(g0.n_leaves, dtype=np.int64)
     for leaf in range(g0.n_leaves):
-        for s, g in enumerate(sets):
-            items = g.leaf_items[g.leaf_start[leaf] : g.leaf_start[leaf + 1]] + (R if s == 0 else 0)
+        for items in leaf_lists_c(sets, leaf, R):
             if items.size:
                 cw = cell_work(pr, items, cells[leaf])
                 bound[leaf] += set_work(pr, cw, cells[leaf], costs)

@@ -47,6 +47,7 @@ from etcgen.law.index import (
     PolyRows,
     TreeSet,
     cell_work,
+    p_max,
     set_work,
     tree_bytes,
     tree_depths,
@@ -435,8 +436,7 @@ def targeted_index(
 
     ix = t.index
     g = _Grower(training(t, art), poly_rows(t), target, len(ix.sets), costs)
-    qmax = t.quant.qmax.astype(np.int64)
-    pmax = np.append(qmax, qmax[I_R] + qmax[I_TH])
+    pmax = p_max(t.quant.qmax)
     root_cell = np.stack([-pmax, pmax], axis=1)
     leaves, axis, thr, child = grow(g, root_cell, max_leaves, max_bytes)
     n_entries = sum(len(leaf.chosen) for leaf in leaves)
