@@ -4,6 +4,7 @@ place (an oracle estimator), on the named scenarios, with the paper's prefilter 
 
 Run:  python benchmarks/bench_oracle.py [--scenario NAME ...] [--prefilter on|off] [--jobs N]
       python benchmarks/bench_oracle.py --robust FILE [--config F]  # FILE: bench_robust.py --json
+      python benchmarks/bench_oracle.py --random 40 [--config F]  # bench_random's references
 
 Prints per scenario and estimator every step as size deg: settling ms / overshoot deg, and the
 peak speed. The oracle passes the plant's m_f in the DT model's convention: a sliding plant has
@@ -19,6 +20,10 @@ random reference, its first --random-steps steps, the same steps as the file's),
 throttle with its constant load and load step, and splits the UKF's misses into those the law
 meets with the true state (the estimator's) and those it misses too (the law's).
 The Python step is slow: use a few random steps.
+
+``--random N`` (alone or after ``--robust``) runs bench_random's first N references (seeds 1 to
+N) on the nominal plant with both estimators, judged by bench_random's step bounds
+(etcgen.bench.metrics.STEP_LIMITS), and splits the UKF's misses the same way.
 """
 
 from __future__ import annotations
@@ -34,8 +39,8 @@ import numpy as np
 import results  # benchmarks/results.py: --results writes docs/results.md
 from numpy.typing import NDArray
 
-from etcgen.bench.metrics import DEMANDS, step_metrics
-from etcgen.bench.random_refs import robust_reference
+from etcgen.bench.metrics import DEMANDS, STEP_LIMITS, StepMetrics, step_metrics
+from etcgen.bench.random_refs import random_reference, robust_reference
 from etcgen.bench.robust import draw_load
 from etcgen.bench.sil import ROBUST_LOAD_AT_S, LoadedPlant, robust_params, robust_throttle
 from etcgen.config import ThrottleParams, load_params
@@ -191,6 +196,51 @@ def robust_misses(path: Path, jobs: int, random_steps: int, config: str | None =
     )
 
 
+def one_nominal(job: tuple[int, str, str | None]) -> list[StepMetrics]:
+    """The steps of bench_random's reference ``job[0]`` on the nominal plant, with the UKF or
+    the oracle (``job[1]``), with the parameter file ``job[2]`` (None: the shipped one)."""
+    seed, estimator, config = job
+    p = load_params(config)
+    art = cached_synthesis(p)[0]
+    step = artifact_step(art, "fixed", p)
+    plant = ThrottlePlant(p)
+    if estimator == "oracle":
+        step.ukf = OracleEstimator(plant, p)  # type: ignore[assignment]
+    rec = run(StepController(step), random_reference(p, seed), p, plant=plant)
+    return step_metrics(rec)
+
+
+def _figures(s: StepMetrics) -> str:
+    bad = STEP_LIMITS.violations(s)
+    return f"{1e3 * s.settling_s:3.0f} ms / {s.overshoot_deg:.3f} deg {','.join(bad) or 'ok'}"
+
+
+def nominal_misses(seeds: int, jobs: int, config: str | None = None) -> None:
+    """The oracle split of bench_random's first ``seeds`` references on the nominal plant: every
+    step that either estimator misses, then the split of the UKF's misses."""
+    work = [(seed, e, config) for seed in range(1, seeds + 1) for e in ("ukf", "oracle")]
+    with ProcessPoolExecutor(jobs) as ex:
+        res = dict(zip(work, ex.map(one_nominal, work), strict=True))
+    print(f"bench_random's references 1-{seeds}, nominal plant: steps either estimator misses")
+    steps = est = law = oracle_only = 0
+    for seed in range(1, seeds + 1):
+        for u, o in zip(res[(seed, "ukf", config)], res[(seed, "oracle", config)], strict=True):
+            steps += 1
+            bad_u, bad_o = STEP_LIMITS.violations(u), STEP_LIMITS.violations(o)
+            est += bool(bad_u) and not bad_o
+            law += bool(bad_u) and bool(bad_o)
+            oracle_only += bool(bad_o) and not bad_u
+            if bad_u or bad_o:
+                print(
+                    f"  seed {seed:>2} t {u.t_step_s:.3f} s {u.step_deg:+6.2f} deg: "
+                    f"ukf {_figures(u)}; oracle {_figures(o)}"
+                )
+    print(
+        f"of {steps} steps the UKF misses {est + law}: the oracle meets {est} (the estimator's) "
+        f"and misses {law} too (the law's); the oracle alone misses {oracle_only} more"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", nargs="*", default=list(SCENARIOS), choices=list(SCENARIOS))
@@ -201,11 +251,23 @@ def main() -> None:
         "--random-steps", type=int, default=20, help="with --robust: random steps re-run"
     )
     ap.add_argument(
-        "--config", metavar="FILE", default=None, help="with --robust: the file's parameter file"
+        "--config", metavar="FILE", default=None, help="with --robust or --random: the file"
+    )
+    ap.add_argument(
+        "--random",
+        type=int,
+        default=0,
+        metavar="N",
+        help="bench_random's first N references on the nominal plant (with --config)",
     )
     args = ap.parse_args()
+    if args.random < 0:
+        ap.error(f"--random must be at least 0, got {args.random}")
     if args.robust is not None:
         robust_misses(args.robust, args.jobs, args.random_steps, args.config)
+    if args.random:
+        nominal_misses(args.random, args.jobs, args.config)
+    if args.robust is not None or args.random:
         return
     jobs = [(n, e, args.prefilter == "on") for n in args.scenario for e in ("ukf", "oracle")]
     print(f"prefilter {args.prefilter}; step size deg: settling ms / overshoot deg")
