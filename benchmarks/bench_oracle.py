@@ -88,6 +88,9 @@ class OracleEstimator:
     def predict(self, u: float) -> None:
         pass
 
+    def anchor_at_rest(self, theta_meas_deg: float, half_width_deg: float) -> None:
+        pass  # the true state needs no anchor (the step's rest detector)
+
     @property
     def x_si(self) -> NDArray[np.float64]:
         pl, fr = self.plant, self.design.friction

@@ -185,9 +185,7 @@ class ControlStep:
             self.rest_ref = r32
         if not self.rest.rests(theta_meas_deg):
             return False
-        h = 0.5 * self.p.sensor.quantum_deg
-        self.ukf.z[0] = 0.0  # omega and theta are in SI in the filter's state too
-        self.ukf.z[1] = min(max(float(self.ukf.z[1]), theta_meas_deg - h), theta_meas_deg + h)
+        self.ukf.anchor_at_rest(theta_meas_deg, 0.5 * self.p.sensor.quantum_deg)
         return True
 
     def _governed(self, theta: float, r_f: float) -> tuple[float, int, bool]:

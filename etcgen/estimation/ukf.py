@@ -141,6 +141,13 @@ class ThrottleUKF:
         self.gated_run = 0
         self.load_rest.reset(theta_meas_deg)
 
+    def anchor_at_rest(self, theta_meas_deg: float, half_width_deg: float) -> None:
+        """The plate rests at the reading: omega^ := 0 and theta^ within ``half_width_deg`` of
+        it (both are in SI in the filter's state too); the covariance stays."""
+        self.z[0] = 0.0
+        lo, hi = theta_meas_deg - half_width_deg, theta_meas_deg + half_width_deg
+        self.z[1] = min(max(float(self.z[1]), lo), hi)
+
     @property
     def x_si(self) -> Array:
         """Estimate [omega_rad_s, theta_deg, m_f_Nm(, m_L_Nm)(, d_f)]."""

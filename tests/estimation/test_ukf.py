@@ -186,6 +186,21 @@ def test_single_outlier_is_gated_at_rest() -> None:
     assert abs(rec["th_err"][16]) <= 0.06
 
 
+@pytest.mark.parametrize("theta_hat", [34.8, 35.02, 35.3])
+def test_anchor_at_rest_zeroes_omega_and_clamps_theta(theta_hat: float) -> None:
+    """omega^ := 0; theta^ is clamped into [reading - h, reading + h] (kept where inside);
+    m_f^ and the covariance are untouched."""
+    f = ThrottleUKF(P, MODEL)
+    f.init(35.0)
+    f.z[0], f.z[1], f.z[2] = 12.0, theta_hat, 3.0
+    P_before, m_f_before = f.P.copy(), float(f.z[2])
+    f.anchor_at_rest(35.0, 0.055)
+    assert f.z[0] == 0.0
+    assert f.z[1] == pytest.approx(min(max(theta_hat, 34.945), 35.055))
+    assert float(f.z[2]) == m_f_before
+    np.testing.assert_array_equal(f.P, P_before)
+
+
 def test_sustained_disagreement_is_reacquired_not_locked_out() -> None:
     """The filter believes the plate 1 deg off (a stuck reading released, a missed move): the
     first gate_reacquire samples are gated as outliers, then the widened gate accepts the
