@@ -7,8 +7,8 @@ default file as BASE, and the identified file is synthesised, emitted and run in
 throttle (its constant load included) over every named scenario, next to the default file's
 law on the same throttle. Every step is judged by the nominal demands
 (``etcgen.bench.metrics.STEP_LIMITS``: settling 55 ms for small and 75 ms for 15-degree steps,
-overshoot 0.1 deg, u peak-to-peak 10 mV at rest). A synthesis takes minutes per draw; the
-identified files and logs stay in ``build/identify``.
+overshoot 0.1 deg, u peak-to-peak 10 mV at rest, the true plant within 2 A and 150 rad/s).
+A synthesis takes minutes per draw; the identified files and logs stay in ``build/identify``.
 
     python benchmarks/bench_identify_loop.py [--draws 3] [--seed 0] [--results]
 """

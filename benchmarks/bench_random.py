@@ -2,7 +2,7 @@
 many more seeds than CI runs (seeds 1-4 in tests/sil/test_sil_bench.py), nominal plant, the
 paper's prefilter, both controllers, judged by the step bounds (etcgen.bench.metrics.STEP_LIMITS:
 settling 55 ms up to 2 deg and 75 ms above, overshoot 0.1 deg, steady-state error 0.155 deg,
-u peak-to-peak 10 mV) and the plant's limits (2 A, 150 rad/s at every integration step).
+u peak-to-peak 10 mV, and the true plant within 2 A and 150 rad/s at every integration step).
 
 Run:  python benchmarks/bench_random.py [--seeds 40] [--first 1] [--controller optimal|pid|both]
                                         [--config F] [--json FILE]
@@ -31,7 +31,7 @@ from etcgen.config import load_params
 from etcgen.synthesis.controller import cached_synthesis
 from etcgen.synthesis.law import OUTSIDE
 
-BOUNDS = ("settling", "overshoot", "ss_error", "u_p2p")
+BOUNDS = STEP_LIMITS.NAMES
 
 
 def class_line(label: str, steps: list[StepMetrics]) -> str:
@@ -86,8 +86,8 @@ def main() -> None:
             print(
                 f"    seed {seed:3d} t {s.t_step_s:.3f} s step {s.step_deg:+6.2f} deg: "
                 f"settling {1e3 * s.settling_s:3.0f} ms, overshoot {s.overshoot_deg:.3f}, "
-                f"ss error {s.ss_error_deg:.3f}, u p2p {1e3 * s.u_p2p_ss_V:.1f} mV "
-                f"({', '.join(STEP_LIMITS.violations(s))})"
+                f"ss error {s.ss_error_deg:.3f}, u p2p {1e3 * s.u_p2p_ss_V:.1f} mV, "
+                f"|w| {s.max_omega_rad_s:.1f} rad/s ({', '.join(STEP_LIMITS.violations(s))})"
             )
         out["controllers"][name] = {
             "steps": len(steps),

@@ -87,7 +87,8 @@ def step_metrics(rec: Record) -> list[StepMetrics]:
 class StepLimits:
     """The paper's bounds on one step (nominal plant, the paper's prefilter): settling
     within 55 ms for steps up to 2 deg and 75 ms above, overshoot 0.1 deg, steady-state error
-    0.155 deg (0.1 deg of the tracking origin + half a quantum), u peak-to-peak 10 mV."""
+    0.155 deg (0.1 deg of the tracking origin + half a quantum), u peak-to-peak 10 mV, and the
+    true plant within 2 A and 150 rad/s (demand 4 with the design margins)."""
 
     small_step_deg: float = 2.0
     settling_small_s: float = 0.055
@@ -95,6 +96,10 @@ class StepLimits:
     overshoot_deg: float = 0.1
     ss_error_deg: float = 0.155
     u_p2p_V: float = 0.010
+    i_a_max_A: float = 2.0
+    omega_max_rad_s: float = 150.0
+
+    NAMES = ("settling", "overshoot", "ss_error", "u_p2p", "current", "speed")
 
     def is_small(self, s: StepMetrics) -> bool:
         return abs(s.step_deg) <= self.small_step_deg + 1e-9
@@ -103,7 +108,7 @@ class StepLimits:
         return self.settling_small_s if self.is_small(s) else self.settling_large_s
 
     def violations(self, s: StepMetrics) -> list[str]:
-        """The bounds ``s`` misses: "settling", "overshoot", "ss_error", "u_p2p"."""
+        """The bounds ``s`` misses (of NAMES)."""
         out = []
         if s.settling_s > self.settling_limit_s(s) + 1e-9:
             out.append("settling")
@@ -113,6 +118,10 @@ class StepLimits:
             out.append("ss_error")
         if s.u_p2p_ss_V > self.u_p2p_V:
             out.append("u_p2p")
+        if s.max_current_A > self.i_a_max_A:
+            out.append("current")
+        if s.max_omega_rad_s > self.omega_max_rad_s:
+            out.append("speed")
         return out
 
 
@@ -135,7 +144,7 @@ class Demands:
     i_a_max_A: float = 2.0
     omega_max_rad_s: float = 150.0
 
-    NAMES = ("settling", "overshoot", "ss_error", "u_p2p", "current", "speed")
+    NAMES = StepLimits.NAMES
 
     def violations(self, s: StepMetrics, nominal: bool = False) -> list[str]:
         """The demands ``s`` misses (of NAMES); ``nominal``: the nominal plant's overshoot."""

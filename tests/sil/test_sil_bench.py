@@ -60,6 +60,10 @@ def test_step_limits_are_the_papers_bounds() -> None:
     assert STEP_LIMITS.violations(late) == ["settling"]
     bad = StepMetrics(0.0, -15.0, 0.080, 0.101, 0.156, 0.011)
     assert STEP_LIMITS.violations(bad) == ["settling", "overshoot", "ss_error", "u_p2p"]
+    at_limits = dataclasses.replace(ok, max_current_A=2.0, max_omega_rad_s=150.0)
+    assert STEP_LIMITS.violations(at_limits) == []
+    past = dataclasses.replace(ok, max_current_A=2.001, max_omega_rad_s=150.1)
+    assert STEP_LIMITS.violations(past) == ["current", "speed"]
 
 
 def test_paper_scenarios_limits_and_accuracy(
