@@ -46,9 +46,10 @@ from etcgen.bench.sil import ROBUST_LOAD_AT_S, LoadedPlant, robust_params, robus
 from etcgen.config import ThrottleParams, load_params
 from etcgen.control.step import StepController, artifact_step
 from etcgen.estimation.ukf import UpdateResult
-from etcgen.model.closed_loop import run
+from etcgen.model.closed_loop import Record, run
 from etcgen.model.plant import ThrottlePlant
-from etcgen.model.scenarios import SCENARIOS
+from etcgen.model.scenarios import SCENARIOS, Scenario
+from etcgen.synthesis.artifact import ControllerArtifact
 from etcgen.synthesis.controller import cached_synthesis
 
 
@@ -107,17 +108,23 @@ class OracleEstimator:
         return np.array(x)
 
 
+def nominal_run(p: ThrottleParams, art: ControllerArtifact, sc: Scenario, estimator: str) -> Record:
+    """The Python step of the law ``art`` on the nominal plant of ``p`` over scenario ``sc``,
+    with its UKF or (``estimator`` "oracle") the true state."""
+    step = artifact_step(art, "fixed", p)
+    plant = ThrottlePlant(p)
+    if estimator == "oracle":
+        step.ukf = OracleEstimator(plant, p)  # type: ignore[assignment]
+    return run(StepController(step), sc, p, plant=plant)
+
+
 def one(job: tuple[str, str, bool]) -> str:
     name, estimator, prefilter = job
     p = load_params()
     art = cached_synthesis(p)[0]
     if not prefilter:
         p = p.replace("prefilter", enabled=False)
-    step = artifact_step(art, "fixed", p)
-    plant = ThrottlePlant(p)
-    if estimator == "oracle":
-        step.ukf = OracleEstimator(plant, p)  # type: ignore[assignment]
-    rec = run(StepController(step), SCENARIOS[name], p, plant=plant)
+    rec = nominal_run(p, art, SCENARIOS[name], estimator)
     return f"{name:<18} {estimator:<6} |w| {rec.max_abs_omega.max():6.1f}  {step_cells(rec)}"
 
 
@@ -205,12 +212,7 @@ def one_nominal(job: tuple[int, str, str | None]) -> list[StepMetrics]:
     seed, estimator, config = job
     p = load_params(config)
     art = cached_synthesis(p)[0]
-    step = artifact_step(art, "fixed", p)
-    plant = ThrottlePlant(p)
-    if estimator == "oracle":
-        step.ukf = OracleEstimator(plant, p)  # type: ignore[assignment]
-    rec = run(StepController(step), random_reference(p, seed), p, plant=plant)
-    return step_metrics(rec)
+    return step_metrics(nominal_run(p, art, random_reference(p, seed), estimator))
 
 
 def _figures(s: StepMetrics) -> str:

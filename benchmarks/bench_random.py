@@ -31,14 +31,12 @@ from etcgen.config import load_params
 from etcgen.synthesis.controller import cached_synthesis
 from etcgen.synthesis.law import OUTSIDE
 
-BOUNDS = STEP_LIMITS.NAMES
-
 
 def class_line(label: str, steps: list[StepMetrics]) -> str:
     """One step class: count, misses per bound, worst settling and overshoot."""
     if not steps:
         return f"  {label}: no steps"
-    miss = {b: sum(b in STEP_LIMITS.violations(s) for s in steps) for b in BOUNDS}
+    miss = {b: sum(b in STEP_LIMITS.violations(s) for s in steps) for b in STEP_LIMITS.NAMES}
     worst_ms = 1e3 * max(s.settling_s for s in steps)
     worst_over = max(s.overshoot_deg for s in steps)
     counts = ", ".join(f"{b} {n}" for b, n in miss.items())

@@ -83,6 +83,16 @@ def step_metrics(rec: Record) -> list[StepMetrics]:
     return out
 
 
+def plant_limit_misses(s: StepMetrics, i_a_max_A: float, omega_max_rad_s: float) -> list[str]:
+    """ "current" and "speed" where the true plant went past demand 4's limits in the step."""
+    out = []
+    if s.max_current_A > i_a_max_A:
+        out.append("current")
+    if s.max_omega_rad_s > omega_max_rad_s:
+        out.append("speed")
+    return out
+
+
 @dataclass(frozen=True)
 class StepLimits:
     """The paper's bounds on one step (nominal plant, the paper's prefilter): settling
@@ -118,11 +128,7 @@ class StepLimits:
             out.append("ss_error")
         if s.u_p2p_ss_V > self.u_p2p_V:
             out.append("u_p2p")
-        if s.max_current_A > self.i_a_max_A:
-            out.append("current")
-        if s.max_omega_rad_s > self.omega_max_rad_s:
-            out.append("speed")
-        return out
+        return out + plant_limit_misses(s, self.i_a_max_A, self.omega_max_rad_s)
 
 
 STEP_LIMITS = StepLimits()
@@ -141,8 +147,8 @@ class Demands:
     overshoot_nominal_deg: float = 0.1
     ss_error_deg: float = 0.155
     u_p2p_V: float = 0.010
-    i_a_max_A: float = 2.0
-    omega_max_rad_s: float = 150.0
+    i_a_max_A: float = StepLimits.i_a_max_A
+    omega_max_rad_s: float = StepLimits.omega_max_rad_s
 
     NAMES = StepLimits.NAMES
 
@@ -158,11 +164,7 @@ class Demands:
             out.append("ss_error")
         if s.u_p2p_ss_V > self.u_p2p_V:
             out.append("u_p2p")
-        if s.max_current_A > self.i_a_max_A:
-            out.append("current")
-        if s.max_omega_rad_s > self.omega_max_rad_s:
-            out.append("speed")
-        return out
+        return out + plant_limit_misses(s, self.i_a_max_A, self.omega_max_rad_s)
 
 
 DEMANDS = Demands()

@@ -500,6 +500,12 @@ def p_max(qmax: IntArray) -> IntArray:
     return np.append(q, q[I_R] + q[I_TH])
 
 
+def p_box(qmax: IntArray) -> IntArray:
+    """The p cell of every good input, (NP, 2): the root cell of a tree."""
+    pmax = p_max(qmax)
+    return np.stack([-pmax, pmax], axis=1)
+
+
 def c_numbered(s: int, items: IntArray, regions: int) -> IntArray:
     """Set ``s``'s global ids in the C numbering: X^I's pieces (set 0) follow the regions."""
     return items + (regions if s == 0 else 0)
@@ -729,8 +735,7 @@ def shared_tree(
     lowered the worst leaf (its bound is then the tree's). ``set_items`` in the
     C numbering; the X^I set's items (set 0) are returned as piece numbers (less ``xi_first``).
     Also every leaf's bound (instructions of its lists, without the descent)."""
-    pmax = p_max(pr.qmax)
-    root_cell = np.stack([-pmax, pmax], axis=1)
+    root_cell = p_box(pr.qmax)
     lists, bound = leaf_lists(pr, set_items, root_cell, costs)
     tree = _Tree([], [], [], {}, {})
     leaves: dict[int, _Leaf] = {}

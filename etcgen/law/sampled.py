@@ -47,7 +47,7 @@ from etcgen.law.index import (
     PolyRows,
     TreeSet,
     cell_work,
-    p_max,
+    p_box,
     set_work,
     tree_bytes,
     tree_depths,
@@ -436,8 +436,7 @@ def targeted_index(
 
     ix = t.index
     g = _Grower(training(t, art), poly_rows(t), target, len(ix.sets), costs)
-    pmax = p_max(t.quant.qmax)
-    root_cell = np.stack([-pmax, pmax], axis=1)
+    root_cell = p_box(t.quant.qmax)
     leaves, axis, thr, child = grow(g, root_cell, max_leaves, max_bytes)
     n_entries = sum(len(leaf.chosen) for leaf in leaves)
     for leaf in leaves:
