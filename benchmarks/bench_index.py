@@ -17,6 +17,11 @@ certified over each leaf cell:
   middle of its widest coordinate relative to the input box; the worst cells kept beyond
   ``REFINE_KEEP``): the worst bound per depth, and where the worst cell lies (SI), which tells
   whether a finer axis tree could lower the static bound there;
+* with ``--masks N``, N states the law accepts inside the shipped tree's worst leaf; around
+  each, box cells of 4^-j of the leaf's width per coordinate: per size the regions meeting the
+  cell (``index.leaf_lists``) and the rows a complete search of the cell evaluates, all of them
+  against only those the cell leaves undecided (``undecided_rows``), which is what a row mask
+  per list entry would save, and at what cell size;
 * with ``--targets``, per work target the tree whose lists are chosen within it
   (``etcgen.law.sampled.targeted_index``): its static bound, flash and build time, and on
   held-out states the share at the full law's level and the share left outside, overall and
@@ -36,7 +41,11 @@ from etcgen.codegen.law_c import index_tables, law_layout
 from etcgen.config import load_params
 from etcgen.law.cost import DEFAULT_COSTS, leaf_cells, q_to_si, static_bound
 from etcgen.law.index import (
+    KIND_LOWER,
+    KIND_STATE,
+    KIND_UPPER,
     LawIndex,
+    PolyRows,
     build_index,
     c_numbered,
     cell_work,
@@ -46,6 +55,7 @@ from etcgen.law.index import (
     p_max,
     projection_boxes,
     set_work,
+    stacked_rows,
     tree_depths,
 )
 from etcgen.law.model import LawModel, c_budget
@@ -53,6 +63,7 @@ from etcgen.law.sampled import held_out_loss, targeted_index
 from etcgen.law.tables import LawTables, build_tables, poly_rows, quantizer
 from etcgen.law.vectors import facet_states, outside_states, uniform_states
 from etcgen.synthesis.artifact import ControllerArtifact, load
+from etcgen.synthesis.augmented import I_R, I_TH, NXB
 from etcgen.synthesis.controller import cache_path, cached_synthesis
 
 #: Cells of the refined worst leaf carried to the next depth (the worst ones).
@@ -90,6 +101,9 @@ def main() -> None:
         "--refine", type=int, default=0, help="bisect the worst leaf this many times more"
     )
     ap.add_argument(
+        "--masks", type=int, default=0, help="states of the worst leaf for the row-mask sizes"
+    )
+    ap.add_argument(
         "--targets", default="", help="comma-separated work targets (instructions per call)"
     )
     args = ap.parse_args()
@@ -123,6 +137,8 @@ def main() -> None:
         priced_searches(art, t, c_budget(p.firmware.law_work_budget), args.states, rng)
     if args.refine:
         refine_worst(t, args.refine)
+    if args.masks:
+        mask_sizes(t, args.masks, rng)
     for target in [int(x) for x in args.targets.split(",") if x]:
         chosen_lists(t, art, target)
 
@@ -167,8 +183,6 @@ def refine_worst(t: LawTables, depth: int) -> None:
     """The shipped tree's worst leaf bisected ``depth`` times more: per depth the worst leaf
     bound (lists as ``index.leaf_lists`` certifies them, without the descent), and the SI
     ranges of the worst cell at the end."""
-    from etcgen.synthesis.augmented import NXB
-
     pr = poly_rows(t)
     g0 = t.index.sets[0]
     worst = int(static_bound(t)["worst_leaf"])
@@ -197,6 +211,84 @@ def refine_worst(t: LawTables, depth: int) -> None:
     print(f"  worst cell, SI: from {np.round(q_to_si(t, lo), 6).tolist()}")
     print(f"                    to {np.round(q_to_si(t, hi), 6).tolist()}")
     print(f"  its lists per set: {[x.size for x in cells[0][1]]}")
+
+
+#: Cell sizes of ``--masks``: the worst leaf's width per coordinate times 4^-j.
+MASK_SIZES = tuple(4.0**-j for j in range(7))
+
+
+def undecided_rows(pr: PolyRows, items: np.ndarray, cell: np.ndarray) -> tuple[int, int]:
+    """(rows, undecided rows) of the polytopes ``items`` (C numbering) over the p cell, by
+    interval arithmetic on the exact integer rows: a state row is decided where it holds on the
+    whole cell; an upper du bound where its least value is above the largest value of another
+    upper bound (or it never drops below the du box), a lower one alike."""
+    idx, owner, starts = stacked_rows(pr, items)
+    if idx.size == 0:
+        return 0, 0
+    qmax = pr.qmax
+    cq = np.stack([np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)], 1)
+    W = pr.W[idx]
+    Wp, Wn = np.maximum(W, 0), np.minimum(W, 0)
+    vmax = pr.C2k[idx] + (Wp * cq[:, 1] + Wn * cq[:, 0]).sum(axis=1)
+    vmin = pr.C2k[idx] + (Wp * cq[:, 0] + Wn * cq[:, 1]).sum(axis=1)
+    kind, sh, top = pr.kind[idx], pr.sh[idx], np.int64(pr.du_max_q)
+    up = kind == KIND_UPPER
+    dn = kind == KIND_LOWER
+    up_lo = np.where(up, np.clip(vmin >> sh, -top - 1, top), top)
+    up_hi = np.where(up, np.clip(vmax >> sh, -top - 1, top), top)
+    dn_lo = np.where(dn, np.clip(-((-vmin) >> sh), -top, top + 1), -top)
+    dn_hi = np.where(dn, np.clip(-((-vmax) >> sh), -top, top + 1), -top)
+    ceiling = np.minimum.reduceat(up_hi, starts)[owner]
+    floor = np.maximum.reduceat(dn_lo, starts)[owner]
+    need = (
+        ((kind == KIND_STATE) & (vmin < 0))
+        | (up & (up_lo <= ceiling) & (up_lo < top))
+        | (dn & (dn_hi >= floor) & (dn_hi > -top))
+    )
+    return int(idx.size), int(need.sum())
+
+
+def accepted_in(t: LawTables, cell: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Up to n quantised states of the p cell that the law accepts (uniform draws)."""
+    qmax = t.quant.qmax.astype(np.int64)
+    lo, hi = np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)
+    Q = rng.integers(lo, hi + 1, size=(200 * n, NXB))
+    e = Q[:, I_R] - Q[:, I_TH]
+    Q = Q[(e >= cell[NXB, 0]) & (e <= cell[NXB, 1])]
+    level = LawModel(t)(np.array([q_to_si(t, q) for q in Q])).level
+    return Q[level >= 0][:n]
+
+
+def mask_sizes(t: LawTables, n: int, rng: np.random.Generator) -> None:
+    """Per cell size around n accepted states of the worst leaf: regions meeting the cell and
+    the rows of a complete search, all and undecided, with the instructions of each."""
+    pr = poly_rows(t)
+    g0 = t.index.sets[0]
+    worst = int(static_bound(t)["worst_leaf"])
+    cell = leaf_cells(g0)[worst]
+    lists = leaf_lists_c(t.index.sets, worst, t.regions)
+    qmax = pr.qmax
+    lo, hi = np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)
+    c = DEFAULT_COSTS
+    print(f"row masks around {n} accepted states of the worst leaf {worst} (rows all / undecided):")
+    for k, q in enumerate(accepted_in(t, cell, n, rng)):
+        parts = []
+        for size in MASK_SIZES:
+            hw = ((hi - lo) * size / 2).astype(np.int64)
+            sub = cell.copy()
+            sub[:NXB, 0], sub[:NXB, 1] = np.maximum(q - hw, lo), np.minimum(q + hw, hi)
+            sub[NXB, 0] = max(int(cell[NXB, 0]), int(sub[I_R, 0] - sub[I_TH, 1]))
+            sub[NXB, 1] = min(int(cell[NXB, 1]), int(sub[I_R, 1] - sub[I_TH, 0]))
+            sets, _ = leaf_lists(pr, lists, sub, c)
+            meets = sum(x.size for x in sets)
+            rows = [undecided_rows(pr, x, sub) for x in sets]
+            every, need = sum(r[0] for r in rows), sum(r[1] for r in rows)
+            fixed = c.sets * sum(1 for x in sets if x.size) + meets * (c.candidates + c.box_pass)
+            parts.append(
+                f"4^-{MASK_SIZES.index(size)}: {meets} regions, {every}/{need} rows, "
+                f"{fixed + c.rows * every}/{fixed + c.rows * need} ins"
+            )
+        print(f"  state {k}: " + "; ".join(parts))
 
 
 def chosen_lists(t: LawTables, art: ControllerArtifact, target: int) -> None:

@@ -561,7 +561,7 @@ def cell_codes(cell: IntArray, qmax: IntArray, perm: IntArray) -> IntArray:
     return np.stack([box_code(lo), box_code(hi)], axis=1)[perm]
 
 
-def _stacked(pr: PolyRows, items: IntArray) -> tuple[IntArray, IntArray, IntArray]:
+def stacked_rows(pr: PolyRows, items: IntArray) -> tuple[IntArray, IntArray, IntArray]:
     """(stacked row index, owner position, start of each item's rows) of the items' rows."""
     a, b = pr.seg[items], pr.seg[items + 1]
     n = b - a
@@ -587,7 +587,7 @@ def cell_work(pr: PolyRows, items: IntArray, cell: IntArray) -> CellWork:
         inside = ((b[m, :, 0] <= codes[None, :, 0]) & (b[m, :, 1] >= codes[None, :, 1])).all(1)
         qmax = pr.qmax
         cq = np.stack([np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)], 1)
-        idx, owner, starts = _stacked(pr, items[m])
+        idx, owner, starts = stacked_rows(pr, items[m])
         qb = pr.qbox[items[m]]
         lo = np.maximum(qb[:, :, 0], cq[None, :, 0])[owner]
         hi = np.minimum(qb[:, :, 1], cq[None, :, 1])[owner]
