@@ -217,14 +217,27 @@ def refine_worst(t: LawTables, depth: int) -> None:
 MASK_SIZES = tuple(4.0**-j for j in range(7))
 
 
-def undecided_rows(pr: PolyRows, items: np.ndarray, cell: np.ndarray) -> tuple[int, int]:
-    """(rows, undecided rows) of the polytopes ``items`` (C numbering) over the p cell, by
-    interval arithmetic on the exact integer rows: a state row is decided where it holds on the
+@dataclasses.dataclass(frozen=True)
+class CellRows:
+    """Per polytope of a list over a p cell (interval arithmetic on the exact integer rows):
+    its rows, those the cell leaves undecided (a state row is decided where it holds on the
     whole cell; an upper du bound where its least value is above the largest value of another
-    upper bound (or it never drops below the du box), a lower one alike."""
+    upper bound or it never drops below the du box, a lower one alike), the undecided state
+    rows, and the least and largest width its du interval can have on the cell."""
+
+    rows: np.ndarray
+    undecided: np.ndarray
+    state: np.ndarray
+    width_lo: np.ndarray
+    width_hi: np.ndarray
+
+
+def cell_rows(pr: PolyRows, items: np.ndarray, cell: np.ndarray) -> CellRows:
+    """``CellRows`` of the polytopes ``items`` (C numbering) over the p cell."""
     idx, owner, starts = stacked_rows(pr, items)
     if idx.size == 0:
-        return 0, 0
+        z = np.zeros(0, dtype=np.int64)
+        return CellRows(z, z, z, z, z)
     qmax = pr.qmax
     cq = np.stack([np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)], 1)
     W = pr.W[idx]
@@ -238,14 +251,30 @@ def undecided_rows(pr: PolyRows, items: np.ndarray, cell: np.ndarray) -> tuple[i
     up_hi = np.where(up, np.clip(vmax >> sh, -top - 1, top), top)
     dn_lo = np.where(dn, np.clip(-((-vmin) >> sh), -top, top + 1), -top)
     dn_hi = np.where(dn, np.clip(-((-vmax) >> sh), -top, top + 1), -top)
-    ceiling = np.minimum.reduceat(up_hi, starts)[owner]
-    floor = np.maximum.reduceat(dn_lo, starts)[owner]
-    need = (
-        ((kind == KIND_STATE) & (vmin < 0))
-        | (up & (up_lo <= ceiling) & (up_lo < top))
-        | (dn & (dn_hi >= floor) & (dn_hi > -top))
+    ceiling = np.minimum.reduceat(up_hi, starts)
+    floor = np.maximum.reduceat(dn_lo, starts)
+    state = (kind == KIND_STATE) & (vmin < 0)
+    need = state | (up & (up_lo <= ceiling[owner]) & (up_lo < top))
+    need |= dn & (dn_hi >= floor[owner]) & (dn_hi > -top)
+    return CellRows(
+        np.add.reduceat(np.ones(idx.size, dtype=np.int64), starts),
+        np.add.reduceat(need.astype(np.int64), starts),
+        np.add.reduceat(state.astype(np.int64), starts),
+        np.minimum.reduceat(up_lo, starts) - np.maximum.reduceat(dn_hi, starts),
+        ceiling - floor,
     )
-    return int(idx.size), int(need.sum())
+
+
+def widest_candidates(
+    pr: PolyRows, items: np.ndarray, cell: np.ndarray, cr: CellRows
+) -> np.ndarray:
+    """The polytopes of a level's list whose interval can be the widest somewhere on the
+    cell: all of them, unless some polytope covers the cell, whose least width then bounds
+    out every polytope that can never be as wide."""
+    covers = cell_work(pr, items, cell).covers
+    if not covers.any():
+        return np.ones(items.size, dtype=bool)
+    return np.asarray(cr.width_hi >= cr.width_lo[covers].max())
 
 
 def accepted_in(t: LawTables, cell: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -260,8 +289,9 @@ def accepted_in(t: LawTables, cell: np.ndarray, n: int, rng: np.random.Generator
 
 
 def mask_sizes(t: LawTables, n: int, rng: np.random.Generator) -> None:
-    """Per cell size around n accepted states of the worst leaf: regions meeting the cell and
-    the rows of a complete search, all and undecided, with the instructions of each."""
+    """Per cell size around n accepted states of the worst leaf: the regions meeting the cell
+    and those of them whose interval can be the widest, and the rows of a complete search
+    (all, undecided, undecided of those regions), with the instructions of each."""
     pr = poly_rows(t)
     g0 = t.index.sets[0]
     worst = int(static_bound(t)["worst_leaf"])
@@ -270,7 +300,10 @@ def mask_sizes(t: LawTables, n: int, rng: np.random.Generator) -> None:
     qmax = pr.qmax
     lo, hi = np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)
     c = DEFAULT_COSTS
-    print(f"row masks around {n} accepted states of the worst leaf {worst} (rows all / undecided):")
+    print(
+        f"row masks around {n} accepted states of the worst leaf {worst}: regions meeting the "
+        "cell / that can be the widest; rows all / undecided / undecided of those regions"
+    )
     for k, q in enumerate(accepted_in(t, cell, n, rng)):
         parts = []
         for size in MASK_SIZES:
@@ -280,15 +313,26 @@ def mask_sizes(t: LawTables, n: int, rng: np.random.Generator) -> None:
             sub[NXB, 0] = max(int(cell[NXB, 0]), int(sub[I_R, 0] - sub[I_TH, 1]))
             sub[NXB, 1] = min(int(cell[NXB, 1]), int(sub[I_R, 1] - sub[I_TH, 0]))
             sets, _ = leaf_lists(pr, lists, sub, c)
+            every = need = kept = n_kept = state = 0
+            for level, items in enumerate(sets):
+                cr = cell_rows(pr, items, sub)
+                # levels 1 .. N take the widest interval; X^I and level 0 (its zero rule) not
+                keep = widest_candidates(pr, items, sub, cr) if level >= 2 else cr.rows >= 0
+                every += int(cr.rows.sum())
+                need += int(cr.undecided.sum())
+                state += int(cr.state.sum())
+                kept += int(cr.undecided[keep].sum())
+                n_kept += int(keep.sum())
             meets = sum(x.size for x in sets)
-            rows = [undecided_rows(pr, x, sub) for x in sets]
-            every, need = sum(r[0] for r in rows), sum(r[1] for r in rows)
-            fixed = c.sets * sum(1 for x in sets if x.size) + meets * (c.candidates + c.box_pass)
+            base = c.sets * sum(1 for x in sets if x.size)
+            each = c.candidates + c.box_pass
             parts.append(
-                f"4^-{MASK_SIZES.index(size)}: {meets} regions, {every}/{need} rows, "
-                f"{fixed + c.rows * every}/{fixed + c.rows * need} ins"
+                f"4^-{MASK_SIZES.index(size)}: {meets}/{n_kept} regions, "
+                f"{every}/{need}/{kept} rows, {base + each * meets + c.rows * every}/"
+                f"{base + each * meets + c.rows * need}/{base + each * n_kept + c.rows * kept} ins"
             )
         print(f"  state {k}: " + "; ".join(parts))
+        print(f"    undecided state rows at 4^-{len(MASK_SIZES) - 1}: {state}")
 
 
 def chosen_lists(t: LawTables, art: ControllerArtifact, target: int) -> None:

@@ -432,7 +432,9 @@ def max_weight_point(lo: IntArray, hi: IntArray, w: NDArray[Any]) -> float:
 #
 # One tree for every set: a call descends it once, and each leaf holds one list per set (X^I
 # pieces, then the regions of level 0, 1, ..). A list holds the polytopes whose box meets the
-# leaf's cell, in search order; it ends the search where a polytope COVERS the cell (every state
+# leaf's cell, in search order, less those that REJECT it (a fixed-point row fails, or the du
+# interval is empty, on every state of the cell: an exit certified like the covers); it ends the
+# search where a polytope COVERS the cell (every state
 # of the cell passes its box and all its fixed-point rows, with a non-empty du interval, certified
 # by interval arithmetic over the cell's q box): the level holding it is the highest a state of the
 # cell can reach, so the lists of the later sets are empty, and an X^I piece that covers the cell
@@ -539,13 +541,15 @@ class PolyRows:
 @dataclass(frozen=True)
 class CellWork:
     """The listed polytopes of one set in one cell: the box meets the cell, box coordinates
-    tested, rows evaluated at most (the first exit certified over the cell), covers the cell."""
+    tested, rows evaluated at most (the first exit certified over the cell), covers the cell,
+    rejects every state of the cell (an exit certified: no state of the cell can pass it)."""
 
     items: IntArray
     meets: NDArray[np.bool_]
     coords: IntArray
     rows: IntArray
     covers: NDArray[np.bool_]
+    rejects: NDArray[np.bool_]
 
 
 def cell_codes(cell: IntArray, qmax: IntArray, perm: IntArray) -> IntArray:
@@ -580,6 +584,7 @@ def cell_work(pr: PolyRows, items: IntArray, cell: IntArray) -> CellWork:
     coords = np.where(meets, NP, np.argmax(miss, axis=1) + 1).astype(np.int64)
     rows = np.zeros(items.size, dtype=np.int64)
     covers = np.zeros(items.size, dtype=bool)
+    rejects = np.zeros(items.size, dtype=bool)
     m = np.flatnonzero(meets)
     if m.size and not pr.certified:
         rows[m] = pr.seg[items[m] + 1] - pr.seg[items[m]]
@@ -611,11 +616,12 @@ def cell_work(pr: PolyRows, items: IntArray, cell: IntArray) -> CellWork:
         pos = np.where(exit_, local, np.int64(2**40))
         first = np.minimum.reduceat(pos, starts) if idx.size else pos
         rows[m] = np.where(first < n, first + 1, n)
+        rejects[m] = first < n
         bad = ((kind == KIND_STATE) & (vmin < 0)).astype(np.int64)
         Uw = np.minimum.reduceat(up_worst, starts)
         Lw = np.maximum.reduceat(dn_worst, starts)
         covers[m] = inside & (np.add.reduceat(bad, starts) == 0) & (Lw <= Uw)
-    return CellWork(items, meets, coords, rows, covers)
+    return CellWork(items, meets, coords, rows, covers, rejects)
 
 
 def set_work(pr: PolyRows, cw: CellWork, cell: IntArray, costs: LawCosts) -> int:
@@ -654,7 +660,8 @@ def leaf_lists(
     pr: PolyRows, lists: list[IntArray], cell: IntArray, costs: LawCosts
 ) -> tuple[list[IntArray], int]:
     """The lists of a cell (from its parent's lists) and their bound: entries whose box
-    meets the cell, ended where a polytope covers it (see above)."""
+    meets the cell and whose rows do not reject every state of it, ended where a polytope
+    covers it (see above)."""
     out: list[IntArray] = []
     total, xi_covered, stop = 0, False, False
     for s, items in enumerate(lists):
@@ -662,8 +669,8 @@ def leaf_lists(
             out.append(items[:0])
             continue
         cw = cell_work(pr, items, cell)
-        keep = cw.meets
-        cw = CellWork(items[keep], keep[keep], cw.coords[keep], cw.rows[keep], cw.covers[keep])
+        keep = cw.meets & ~cw.rejects  # a polytope no state of the cell passes is never a hit
+        cw = CellWork(*(a[keep] for a in dataclasses.astuple(cw)))
         if s == 0 and cw.covers.any():
             j = int(np.argmax(cw.covers))
             cw = CellWork(*(a[j : j + 1] for a in dataclasses.astuple(cw)))
