@@ -735,11 +735,14 @@ def shared_tree(
     xi_first: int,
     target: int = LEAF_TARGET,
     max_leaves: int = MAX_LEAVES,
+    max_bytes: int | None = None,
 ) -> tuple[tuple[TreeSet, ...], IntArray]:
     """The sets' TreeSets over one shared tree (same nodes and leaves, a list per set and
-    leaf), grown best-first on the worst leaf's bound (``leaf_lists``) until it is at most
-    ``target``, the tree has ``max_leaves`` leaves, or ``MAX_STALL`` splits in a row have not
-    lowered the worst leaf (its bound is then the tree's). ``set_items`` in the
+    leaf), grown best-first on the leaves' bounds (``leaf_lists``) until the worst is at most
+    ``target``, the tree has ``max_leaves`` leaves, or its tables (``tree_bytes``) would exceed
+    ``max_bytes``. A leaf that ``MAX_STALL`` splits in a row have not lowered stays a leaf (its
+    bound is then final) and the growth goes on with the next: the static bound is the worst
+    such leaf, and the others shorten the searches of their states. ``set_items`` in the
     C numbering; the X^I set's items (set 0) are returned as piece numbers (less ``xi_first``).
     Also every leaf's bound (instructions of its lists, without the descent)."""
     root_cell = p_box(pr.qmax)
@@ -749,6 +752,7 @@ def shared_tree(
     heap = [(-bound, 0)]  # by the bound with the descent
     leaves[0] = _Leaf(root_cell, lists, bound, 0, 0, 0)
     serial = 1
+    entries = sum(x.size for x in lists)
     while heap and len(leaves) < max_leaves:
         _, code = heapq.heappop(heap)
         leaf = leaves[code]
@@ -756,8 +760,16 @@ def shared_tree(
             break
         cut = _split_shared(pr, leaf) if leaf.depth < SHARED_MAX_DEPTH else None
         if cut is None or leaf.stall >= MAX_STALL:
-            break  # the worst leaf cannot be lowered: the bound is final
-
+            continue  # this leaf cannot be lowered: its bound is final
+        halves = _halves(pr, leaf, cut, costs)
+        grown = (
+            entries + sum(x.size for h in halves for x in h.lists) - sum(x.size for x in leaf.lists)
+        )
+        if max_bytes is not None and (
+            tree_bytes(len(tree.axis) + 1, len(leaves) + 1, grown, len(set_items)) > max_bytes
+        ):
+            break  # the flash allowance is spent
+        entries = grown
         a, thr = cut
         node = len(tree.axis)
         tree.axis.append(a)
@@ -765,17 +777,10 @@ def shared_tree(
         tree.child.append([0, 0])
         tree.link(code, node)
         del leaves[code]
-        for side in (0, 1):
-            cell = leaf.cell.copy()
-            if side == 0:
-                cell[a, 1] = thr - 1
-            else:
-                cell[a, 0] = thr
-            sub, b = leaf_lists(pr, leaf.lists, cell, costs)
-            stall = leaf.stall + 1 if b >= leaf.bound else 0
+        for side, half in enumerate(halves):
             tree.parent[serial] = (node, side)
-            leaves[serial] = _Leaf(cell, sub, b, leaf.depth + 1, stall, serial)
-            heapq.heappush(heap, (-(b + costs.nodes * (leaf.depth + 1)), serial))
+            leaves[serial] = dataclasses.replace(half, code=serial)
+            heapq.heappush(heap, (-(half.bound + costs.nodes * half.depth), serial))
             serial += 1
     order = sorted(leaves)
     for num, code in enumerate(order):
@@ -795,6 +800,23 @@ def shared_tree(
         )
         out.append(g)
     return tuple(out), np.array([leaves[c].bound for c in order], dtype=np.int64)
+
+
+def _halves(pr: PolyRows, leaf: _Leaf, cut: tuple[int, int], costs: LawCosts) -> list[_Leaf]:
+    """The two leaves of a split (p[axis] < threshold: the left one), with their lists and
+    bounds; a half whose bound is not below its parent's counts one more stalled split."""
+    a, thr = cut
+    out = []
+    for side in (0, 1):
+        cell = leaf.cell.copy()
+        if side == 0:
+            cell[a, 1] = thr - 1
+        else:
+            cell[a, 0] = thr
+        sub, b = leaf_lists(pr, leaf.lists, cell, costs)
+        stall = leaf.stall + 1 if b >= leaf.bound else 0
+        out.append(_Leaf(cell, sub, b, leaf.depth + 1, stall, -1))
+    return out
 
 
 def pruned_shared(

@@ -852,7 +852,8 @@ def point_location(
     """The index of the tables with the shared point-location tree (``index.shared_tree``),
     its lists pruned to the polytopes that meet their cell (LPs on the artifact's polytopes).
     The index is held to the synthesis' flash allowance (``footprint.INDEX_BYTES`` per
-    polytope): a tree whose pruned tables exceed it is grown again with fewer leaves."""
+    polytope): the tree grows while its tables fit it, and one whose pruned tables exceed it
+    anyway is grown again with fewer leaves."""
     from etcgen.law.index import DEFAULT_COSTS, MAX_LEAVES, index_bytes, pruned_shared, shared_tree
     from etcgen.synthesis.footprint import INDEX_BYTES
 
@@ -864,7 +865,7 @@ def point_location(
     polys = ([art.region(k) for k in range(art.n_regions)], art.xi_pieces())
     allowance, leaves = INDEX_BYTES * (R + P), MAX_LEAVES
     while True:
-        sets, bound = shared_tree(pr, items, names, c, R, max_leaves=leaves)
+        sets, bound = shared_tree(pr, items, names, c, R, max_leaves=leaves, max_bytes=allowance)
         grown = dataclasses.replace(t.index, sets=sets, leaf_bound=bound)
         index = pruned_shared(grown, pr, polys, t.quant, c)
         size, n = index_bytes(index), index.sets[0].n_leaves
