@@ -57,7 +57,8 @@ def test_a_cover_holds_at_every_state_of_its_cell(
 ) -> None:
     """Where the certificate says a polytope covers a cell (small cells around in-set test
     states), the bit-exact model accepts every sampled state of that cell in it (box, rows and
-    a non-empty interval); a polytope whose rows' exit it certifies rejects them all."""
+    a non-empty interval); a polytope it certifies to reject the cell (the lists drop those)
+    rejects them all."""
     from etcgen.law.cost import q_to_si
 
     t = fixed_law.tables
@@ -81,10 +82,29 @@ def test_a_cover_holds_at_every_state_of_its_cell(
             w = full._walk(s, *_qpx(t, Xin))
             assert np.all(w.ok[:, cw.covers]), s
             covered += int(cw.covers.sum())
-            exits = cw.meets & (cw.rows < pr.seg[g.items + 1] - pr.seg[g.items])
-            assert not np.any(w.ok[:, exits]), s
-            rejected += int(exits.sum())
+            early = cw.meets & (cw.rows < pr.seg[g.items + 1] - pr.seg[g.items])
+            assert np.all(cw.rejects[early]) and not np.any(cw.rejects & ~cw.meets), s
+            assert not np.any(w.ok[:, cw.rejects]), s
+            rejected += int(cw.rejects.sum())
     assert covered > 0 and rejected > 0
+
+
+def test_lists_hold_no_polytope_their_cell_rejects(fixed_law: Emitted) -> None:
+    """No list entry is certified to reject every state of its leaf cell (a polytope that
+    never holds there is never a hit, and its box test and rows would only cost work)."""
+    from etcgen.law.index import leaf_lists_c
+
+    t = fixed_law.tables
+    pr = poly_rows(t)
+    g0 = t.index.sets[0]
+    cells = leaf_cells(g0)
+    listed = 0
+    for leaf in range(g0.n_leaves):
+        for items in leaf_lists_c(t.index.sets, leaf, t.regions):
+            if items.size:
+                assert not cell_work(pr, items, cells[leaf]).rejects.any(), leaf
+                listed += items.size
+    assert listed > 0
 
 
 def _qpx(t, X):  # type: ignore[no-untyped-def]
