@@ -314,10 +314,11 @@ def mask_sizes(t: LawTables, n: int, rng: np.random.Generator) -> None:
             sub[NXB, 1] = min(int(cell[NXB, 1]), int(sub[I_R, 1] - sub[I_TH, 0]))
             sets, _ = leaf_lists(pr, lists, sub, c)
             every = need = kept = n_kept = state = 0
-            for level, items in enumerate(sets):
+            for s, items in enumerate(sets):
                 cr = cell_rows(pr, items, sub)
-                # levels 1 .. N take the widest interval; X^I and level 0 (its zero rule) not
-                keep = widest_candidates(pr, items, sub, cr) if level >= 2 else cr.rows >= 0
+                # sets 2.. (levels 1 .. N) take the widest interval; X^I and level 0 (its zero
+                # rule) keep every entry
+                keep = widest_candidates(pr, items, sub, cr) if s >= 2 else cr.rows >= 0
                 every += int(cr.rows.sum())
                 need += int(cr.undecided.sum())
                 state += int(cr.state.sum())
