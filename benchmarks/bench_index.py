@@ -48,12 +48,14 @@ from etcgen.law.index import (
     PolyRows,
     build_index,
     c_numbered,
+    cell_qbox,
     cell_work,
     leaf_lists,
     leaf_lists_c,
     midpoint_split,
     p_max,
     projection_boxes,
+    row_spans,
     set_work,
     stacked_rows,
     tree_depths,
@@ -238,19 +240,12 @@ def cell_rows(pr: PolyRows, items: np.ndarray, cell: np.ndarray) -> CellRows:
     if idx.size == 0:
         z = np.zeros(0, dtype=np.int64)
         return CellRows(z, z, z, z, z)
-    qmax = pr.qmax
-    cq = np.stack([np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)], 1)
-    W = pr.W[idx]
-    Wp, Wn = np.maximum(W, 0), np.minimum(W, 0)
-    vmax = pr.C2k[idx] + (Wp * cq[:, 1] + Wn * cq[:, 0]).sum(axis=1)
-    vmin = pr.C2k[idx] + (Wp * cq[:, 0] + Wn * cq[:, 1]).sum(axis=1)
-    kind, sh, top = pr.kind[idx], pr.sh[idx], np.int64(pr.du_max_q)
+    cq = cell_qbox(cell, pr.qmax)
+    sp = row_spans(pr, idx, cq[:, 0], cq[:, 1])
+    vmin, up_lo, up_hi, dn_lo, dn_hi = sp.vmin, sp.up_lo, sp.up_hi, sp.dn_lo, sp.dn_hi
+    kind, top = pr.kind[idx], np.int64(pr.du_max_q)
     up = kind == KIND_UPPER
     dn = kind == KIND_LOWER
-    up_lo = np.where(up, np.clip(vmin >> sh, -top - 1, top), top)
-    up_hi = np.where(up, np.clip(vmax >> sh, -top - 1, top), top)
-    dn_lo = np.where(dn, np.clip(-((-vmin) >> sh), -top, top + 1), -top)
-    dn_hi = np.where(dn, np.clip(-((-vmax) >> sh), -top, top + 1), -top)
     ceiling = np.minimum.reduceat(up_hi, starts)
     floor = np.maximum.reduceat(dn_lo, starts)
     state = (kind == KIND_STATE) & (vmin < 0)
@@ -279,8 +274,7 @@ def widest_candidates(
 
 def accepted_in(t: LawTables, cell: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     """Up to n quantised states of the p cell that the law accepts (uniform draws)."""
-    qmax = t.quant.qmax.astype(np.int64)
-    lo, hi = np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)
+    lo, hi = cell_qbox(cell, t.quant.qmax.astype(np.int64)).T
     Q = rng.integers(lo, hi + 1, size=(200 * n, NXB))
     e = Q[:, I_R] - Q[:, I_TH]
     Q = Q[(e >= cell[NXB, 0]) & (e <= cell[NXB, 1])]
@@ -297,8 +291,7 @@ def mask_sizes(t: LawTables, n: int, rng: np.random.Generator) -> None:
     worst = int(static_bound(t)["worst_leaf"])
     cell = leaf_cells(g0)[worst]
     lists = leaf_lists_c(t.index.sets, worst, t.regions)
-    qmax = pr.qmax
-    lo, hi = np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)
+    lo, hi = cell_qbox(cell, pr.qmax).T
     c = DEFAULT_COSTS
     print(
         f"row masks around {n} accepted states of the worst leaf {worst}: regions meeting the "

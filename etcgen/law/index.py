@@ -552,10 +552,15 @@ class CellWork:
     rejects: NDArray[np.bool_]
 
 
+def cell_qbox(cell: IntArray, qmax: IntArray) -> IntArray:
+    """(NXB, 2) q box of the good inputs of a p cell."""
+    return np.stack([np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)], axis=1)
+
+
 def cell_codes(cell: IntArray, qmax: IntArray, perm: IntArray) -> IntArray:
     """(NP, 2) box-code range of the good inputs of a p cell, in box test order (r - theta
     also limited by the cell's r and theta ranges)."""
-    q = np.stack([np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)], axis=1)
+    q = cell_qbox(cell, qmax)
     p5 = (
         max(int(cell[NXB, 0]), int(q[I_R, 0] - q[I_TH, 1])),
         min(int(cell[NXB, 1]), int(q[I_R, 1] - q[I_TH, 0])),
@@ -575,6 +580,39 @@ def stacked_rows(pr: PolyRows, items: IntArray) -> tuple[IntArray, IntArray, Int
     return idx, owner, starts
 
 
+@dataclass(frozen=True)
+class RowSpans:
+    """Per stacked row, over a q box (interval arithmetic on the exact integer rows): the
+    least and largest V, and the least and largest du bound the C code takes from it (clipped
+    one beyond the du box; a row of another kind gives the box's edge)."""
+
+    vmin: IntArray
+    vmax: IntArray
+    up_lo: IntArray
+    up_hi: IntArray
+    dn_lo: IntArray
+    dn_hi: IntArray
+
+
+def row_spans(pr: PolyRows, idx: IntArray, lo: IntArray, hi: IntArray) -> RowSpans:
+    """``RowSpans`` of the rows ``idx`` over the q boxes [lo, hi] (one per row, or one)."""
+    W = pr.W[idx]
+    Wp, Wn = np.maximum(W, 0), np.minimum(W, 0)
+    vmax = pr.C2k[idx] + (Wp * hi + Wn * lo).sum(axis=1)
+    vmin = pr.C2k[idx] + (Wp * lo + Wn * hi).sum(axis=1)
+    kind, sh = pr.kind[idx], pr.sh[idx]
+    top = np.int64(pr.du_max_q)
+    up, dn = kind == KIND_UPPER, kind == KIND_LOWER
+    return RowSpans(
+        vmin,
+        vmax,
+        np.where(up, np.clip(vmin >> sh, -top - 1, top), top),
+        np.where(up, np.clip(vmax >> sh, -top - 1, top), top),
+        np.where(dn, np.clip(-((-vmin) >> sh), -top, top + 1), -top),
+        np.where(dn, np.clip(-((-vmax) >> sh), -top, top + 1), -top),
+    )
+
+
 def cell_work(pr: PolyRows, items: IntArray, cell: IntArray) -> CellWork:
     """``CellWork`` of the polytopes ``items`` (C numbering) over the p cell ``cell``."""
     codes = cell_codes(cell, pr.qmax, pr.perm)
@@ -590,23 +628,15 @@ def cell_work(pr: PolyRows, items: IntArray, cell: IntArray) -> CellWork:
         rows[m] = pr.seg[items[m] + 1] - pr.seg[items[m]]
     elif m.size:
         inside = ((b[m, :, 0] <= codes[None, :, 0]) & (b[m, :, 1] >= codes[None, :, 1])).all(1)
-        qmax = pr.qmax
-        cq = np.stack([np.maximum(cell[:NXB, 0], -qmax), np.minimum(cell[:NXB, 1], qmax)], 1)
+        cq = cell_qbox(cell, pr.qmax)
         idx, owner, starts = stacked_rows(pr, items[m])
         qb = pr.qbox[items[m]]
         lo = np.maximum(qb[:, :, 0], cq[None, :, 0])[owner]
         hi = np.minimum(qb[:, :, 1], cq[None, :, 1])[owner]
-        W = pr.W[idx]
-        Wp, Wn = np.maximum(W, 0), np.minimum(W, 0)
-        vmax = pr.C2k[idx] + (Wp * hi + Wn * lo).sum(axis=1)
-        vmin = pr.C2k[idx] + (Wp * lo + Wn * hi).sum(axis=1)
-        kind, sh = pr.kind[idx], pr.sh[idx]
-        top = np.int64(pr.du_max_q)
+        sp = row_spans(pr, idx, lo, hi)
+        vmin, vmax, kind = sp.vmin, sp.vmax, pr.kind[idx]
         # running bounds the C code can reach at best (exit certified) and at worst (cover)
-        up_best = np.where(kind == KIND_UPPER, np.clip(vmax >> sh, -top - 1, top), top)
-        dn_best = np.where(kind == KIND_LOWER, np.clip(-((-vmin) >> sh), -top, top + 1), -top)
-        up_worst = np.where(kind == KIND_UPPER, np.clip(vmin >> sh, -top - 1, top), top)
-        dn_worst = np.where(kind == KIND_LOWER, np.clip(-((-vmax) >> sh), -top, top + 1), -top)
+        up_best, dn_best, up_worst, dn_worst = sp.up_hi, sp.dn_lo, sp.up_lo, sp.dn_hi
         off = owner.astype(np.int64) << 34
         U = np.minimum.accumulate(up_best - off) + off
         L = np.maximum.accumulate(dn_best + off) - off
