@@ -135,10 +135,7 @@ class Tree:
     leaf_depth: IntArray
 
     def region_at(self, x: Array) -> int:
-        n = 0 if self.a.shape[0] else -1
-        while n >= 0:
-            n = int(self.left[n] if self.a[n] @ x <= self.c[n] else self.right[n])
-        return int(self.leaf_region[-n - 1])
+        return int(self.leaf_region[leaf_of(self, np.atleast_2d(x))[0]])
 
 
 def region_hyperplanes(art: ControllerArtifact) -> list[Array]:
@@ -288,7 +285,7 @@ def leaf_cells(tree: Tree, lo: Array, hi: Array) -> list[tuple[Array, Array]]:
 
 
 def leaf_of(tree: Tree, X: Array) -> IntArray:
-    """The leaf each state falls in (the descent of ``Tree.region_at``, vectorised)."""
+    """The leaf each state falls in: the descent, vectorised over the states."""
     code = np.zeros(X.shape[0], dtype=np.intp) if tree.a.shape[0] else -np.ones(len(X), np.intp)
     live = code >= 0
     while live.any():
@@ -310,12 +307,12 @@ class Certified:
     lps: int
 
 
-def certify(art: ControllerArtifact, tree: Tree, X: Array, limit: int = 0) -> Certified:
+def certify(art: ControllerArtifact, tree: Tree, X: Array) -> Certified:
     """The complete list of every leaf: each region whose 6-D polytope (state and du) meets the
     leaf's cell by more than a ball of EMPTY_RADIUS_TOL. Candidates are those not separated
     from the cell by a box argument (the region's box against the cell's rows, the cell's box
     against the region's rows) and not already shown to meet it by a training state; the rest
-    take one LP each. Only the first ``limit`` leaves when it is given."""
+    take one LP each."""
     box = art.meta["input_box_si"]
     lo, hi = np.asarray(box["lo"]) * art.scale, np.asarray(box["hi"]) * art.scale
     regions = [art.region(k).normalized() for k in range(art.n_regions)]
@@ -323,7 +320,7 @@ def certify(art: ControllerArtifact, tree: Tree, X: Array, limit: int = 0) -> Ce
     n_rows = np.diff(art.arrays["region_ptr"])
     at = leaf_of(tree, X)
     cells = leaf_cells(tree, lo, hi)
-    n = len(cells) if not limit else min(limit, len(cells))
+    n = len(cells)
     entries = np.zeros(n, dtype=np.intp)
     rows = np.zeros(n, dtype=np.intp)
     lps = 0
@@ -368,7 +365,7 @@ def complete_lists(art: ControllerArtifact, tree: Tree, X: Array) -> str:
     DEFAULT_COSTS (the descent at a row per node, each entry's candidate and interval call)."""
     t0 = time.perf_counter()
     cert = certify(art, tree, X)
-    depth = tree.leaf_depth[: cert.entries.size]
+    depth = tree.leaf_depth
     c = DEFAULT_COSTS
     call = c.fixed + c.rows * (depth + cert.rows) + (c.candidates + c.box_pass) * cert.entries
     q = [50, 99, 100]
